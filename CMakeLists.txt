@@ -1,0 +1,65 @@
+cmake_minimum_required(VERSION 3.20)
+project(bmpc
+  VERSION 0.1.0
+  DESCRIPTION "Bootstrapped Model Predictive Control as a header-only C++20 library"
+  LANGUAGES CXX)
+
+# Tests, examples and benchmarks default to ON only when bmpc is the top-level project,
+# so that add_subdirectory(bmpc) in another project builds nothing extra.
+set(bmpc_is_top_level OFF)
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(bmpc_is_top_level ON)
+endif()
+
+option(BMPC_BUILD_TESTS "Build the bmpc unit tests" ${bmpc_is_top_level})
+option(BMPC_BUILD_EXAMPLES "Build the bmpc examples" ${bmpc_is_top_level})
+option(BMPC_BUILD_BENCHMARKS "Build the bmpc benchmarks" ${bmpc_is_top_level})
+option(BMPC_BENCHMARK_NATIVE "Compile benchmarks with -O3 -march=native" ON)
+option(BMPC_INSTALL "Generate the install target" ${bmpc_is_top_level})
+
+if(bmpc_is_top_level AND NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+include(GNUInstallDirs)
+
+add_library(bmpc INTERFACE)
+add_library(bmpc::bmpc ALIAS bmpc)
+target_compile_features(bmpc INTERFACE cxx_std_20)
+target_include_directories(bmpc INTERFACE
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(bmpc INTERFACE Eigen3::Eigen)
+
+if(BMPC_INSTALL)
+  include(CMakePackageConfigHelpers)
+  set(bmpc_cmake_dir ${CMAKE_INSTALL_DATADIR}/cmake/bmpc)
+
+  install(DIRECTORY include/bmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(TARGETS bmpc EXPORT bmpcTargets)
+  install(EXPORT bmpcTargets NAMESPACE bmpc:: DESTINATION ${bmpc_cmake_dir})
+
+  configure_package_config_file(cmake/bmpcConfig.cmake.in
+    ${PROJECT_BINARY_DIR}/bmpcConfig.cmake
+    INSTALL_DESTINATION ${bmpc_cmake_dir})
+  # Header-only: the same package serves every architecture.
+  write_basic_package_version_file(${PROJECT_BINARY_DIR}/bmpcConfigVersion.cmake
+    COMPATIBILITY SameMinorVersion
+    ARCH_INDEPENDENT)
+  install(FILES
+    ${PROJECT_BINARY_DIR}/bmpcConfig.cmake
+    ${PROJECT_BINARY_DIR}/bmpcConfigVersion.cmake
+    DESTINATION ${bmpc_cmake_dir})
+endif()
+
+if(BMPC_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(BMPC_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(BMPC_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()

@@ -1,0 +1,94 @@
+// Fits a network of the spec's building blocks to a 2-D function with Adam and
+// global-norm clipping, printing the training and held-out loss as it goes.
+//
+//   bmpc_fit_function [--steps N] [--batch B] [--seed S]
+
+#include <bmpc/bmpc.hpp>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+
+namespace {
+
+using namespace bmpc::nn;
+using Net = Mlp<float, NormedLinear<2, 64>, NormedLinear<64, 64>, Linear<64, 1>>;
+
+// The target: a smooth bump with a ripple, on [-1, 1]².
+float target(float x, float y) {
+  return std::sin(3.0f * x) * std::cos(2.0f * y) + 0.5f * std::exp(-4.0f * (x * x + y * y));
+}
+
+void sample(bmpc::Rng& rng, Batch<float, 2>& x, Batch<float, 1>& t) {
+  for (Index j = 0; j < x.cols(); ++j) {
+    x(0, j) = static_cast<float>(2.0 * rng.uniform() - 1.0);
+    x(1, j) = static_cast<float>(2.0 * rng.uniform() - 1.0);
+    t(0, j) = target(x(0, j), x(1, j));
+  }
+}
+
+long parse(const char* flag, const char* value) {
+  char* end = nullptr;
+  const long v = std::strtol(value, &end, 10);
+  if (end == value || *end != '\0' || v <= 0) {
+    std::fprintf(stderr, "%s needs a positive integer, got '%s'\n", flag, value);
+    std::exit(2);
+  }
+  return v;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  long steps = 3000, batch = 256, seed = 1;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (i + 1 < argc && arg == "--steps") steps = parse("--steps", argv[++i]);
+    else if (i + 1 < argc && arg == "--batch") batch = parse("--batch", argv[++i]);
+    else if (i + 1 < argc && arg == "--seed") seed = parse("--seed", argv[++i]);
+    else {
+      std::fprintf(stderr, "usage: %s [--steps N] [--batch B] [--seed S]\n", argv[0]);
+      return 2;
+    }
+  }
+
+  Net net;
+  bmpc::Rng rng(static_cast<std::uint64_t>(seed));
+  Arena<float> params = Net::make_arena(), grads = Net::make_arena();
+  net.init(params.data(), rng, InitOptions{.std = 0.5});
+  AdamState<float> adam(Net::param_count);
+  const AdamConfig adam_config{.lr = 3e-3};
+
+  Batch<float, 2> test_x(2, 2048), x(2, batch);
+  Batch<float, 1> test_t(1, 2048), t(1, batch), dy(1, batch);
+  sample(rng, test_x, test_t);
+  auto test_loss = [&] { return (net.forward(params.data(), test_x) - test_t).squaredNorm() / 2048; };
+
+  std::printf("fitting a %ld-parameter network (2 -> 64 -> 64 -> 1) for %ld steps, batch %ld\n",
+              static_cast<long>(Net::param_count), steps, batch);
+  std::printf("initial test loss %.5f\n", static_cast<double>(test_loss()));
+  Net::Tape tape;
+  const auto start = std::chrono::steady_clock::now();
+  for (long step = 1; step <= steps; ++step) {
+    sample(rng, x, t);
+    const auto& y = net.forward_train(params.data(), x, tape, rng);
+    dy = (2.0f / static_cast<float>(batch)) * (y - t);  // d/dy of the mean squared error
+    grads.setZero();
+    net.backward(params.data(), tape, dy, grads.data());
+    const float norm = clip_grad_norm<float>({grads}, 20.0f);
+    adam_step<float>(adam_config, adam, params, grads);
+    if (step % (steps / 10 > 0 ? steps / 10 : 1) == 0 || step == steps) {
+      const double seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      std::printf("step %6ld/%ld  train %.5f  test %.5f  |g| %.3f  %.0f steps/s\n", step, steps,
+                  static_cast<double>((y - t).squaredNorm() / static_cast<float>(batch)),
+                  static_cast<double>(test_loss()), static_cast<double>(norm),
+                  static_cast<double>(step) / seconds);
+      std::fflush(stdout);
+    }
+  }
+  std::printf("final test loss %.5f\n", static_cast<double>(test_loss()));
+  return 0;
+}

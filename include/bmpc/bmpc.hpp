@@ -1,0 +1,8 @@
+#pragma once
+/// \file
+/// \brief The whole public API of bmpc.
+
+#include "bmpc/error.hpp"
+#include "bmpc/math/random.hpp"
+#include "bmpc/nn.hpp"
+#include "bmpc/version.hpp"

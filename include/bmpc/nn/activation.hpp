@@ -1,0 +1,163 @@
+#pragma once
+/// \file
+/// \brief Activations (Identity, Mish, SimNorm) as in-place functions on a batch, and
+/// `Activation<Act, Width>`, which makes one a parameter-free layer.
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+
+#include "bmpc/math/random.hpp"
+#include "bmpc/nn/init.hpp"
+#include "bmpc/nn/tensor.hpp"
+
+namespace bmpc::nn {
+
+/// \brief No activation (the last layer of the reward, value and policy nets).
+struct Identity {
+  static constexpr bool needs_input = false;
+  template <int Width>
+  static constexpr bool check_width() { return true; }
+  template <typename X>
+  static void forward(X&& /*x*/) noexcept {}
+  template <typename In, typename Out, typename D>
+  static void backward(const In& /*in*/, const Out& /*out*/, D&& /*d*/) noexcept {}
+};
+
+/// \brief Mish (Misra, 2019): `mish(x) = x · tanh(softplus(x))`.
+///
+/// Uses tanh(log(1 + eˣ)) = n / (n + 2) with n = eˣ(eˣ + 2), exact up to rounding; for
+/// x > 20 that ratio is 1 in double precision, so eˣ is capped there to avoid inf / inf.
+struct Mish {
+  static constexpr bool needs_input = true;
+  template <int Width>
+  static constexpr bool check_width() { return true; }
+
+  /// tanh(softplus(x)) elementwise.
+  template <typename A>
+  static auto tanh_softplus(const A& x) {
+    using S = typename A::Scalar;
+    const auto e = x.min(S(20)).exp();
+    const auto n = e * (e + S(2));
+    return n / (n + S(2));
+  }
+
+  template <typename X>
+  static void forward(X&& x) noexcept {
+    using S = typename std::decay_t<X>::Scalar;
+    for (Index j = 0; j < x.cols(); ++j) {
+      auto a = x.col(j).array();
+      const auto e = a.min(S(20)).exp().eval();
+      const auto n = (e * (e + S(2))).eval();
+      a = a * n / (n + S(2));
+    }
+  }
+
+  /// d ← d ⊙ mish'(in), mish'(x) = t + x (1 - t²) σ(x), t = tanh(softplus(x)).
+  template <typename In, typename Out, typename D>
+  static void backward(const In& in, const Out& /*out*/, D&& d) noexcept {
+    using S = typename std::decay_t<D>::Scalar;
+    for (Index j = 0; j < d.cols(); ++j) {
+      const auto x = in.col(j).array();
+      const auto e = x.min(S(20)).exp().eval();
+      const auto n = (e * (e + S(2))).eval();
+      const auto t = (n / (n + S(2))).eval();
+      const auto sigmoid = (e / (e + S(1))).eval();
+      d.col(j).array() *= t + x * (S(1) - t * t) * sigmoid;
+    }
+  }
+};
+
+/// \brief SimNorm (Lovett et al., used by TD-MPC2): softmax inside each group of
+/// `Group` consecutive features.
+/// \tparam Group the group size (8 in the spec).
+template <int Group>
+struct SimNorm {
+  static_assert(Group > 0, "bmpc::nn::SimNorm<Group>: the group size must be positive");
+  static constexpr bool needs_input = false;
+  static constexpr int group = Group;
+
+  template <int Width>
+  static constexpr bool check_width() {
+    static_assert(Width % Group == 0,
+                  "bmpc::nn::SimNorm<Group>: the layer width must be a multiple of the "
+                  "SimNorm group size");
+    return true;
+  }
+
+  template <typename X>
+  static void forward(X&& x) noexcept {
+    for (Index j = 0; j < x.cols(); ++j) {
+      for (Index g = 0; g < x.rows(); g += Group) {
+        auto seg = x.col(j).template segment<Group>(g).array();
+        const auto m = seg.maxCoeff();
+        seg = (seg - m).exp();
+        seg /= seg.sum();
+      }
+    }
+  }
+
+  /// d ← y ⊙ (d - Σ_group y ⊙ d), the softmax Jacobian-vector product per group.
+  template <typename In, typename Out, typename D>
+  static void backward(const In& /*in*/, const Out& out, D&& d) noexcept {
+    for (Index j = 0; j < d.cols(); ++j) {
+      for (Index g = 0; g < d.rows(); g += Group) {
+        const auto y = out.col(j).template segment<Group>(g).array();
+        auto dg = d.col(j).template segment<Group>(g).array();
+        const auto dot = (y * dg).sum();
+        dg = y * (dg - dot);
+      }
+    }
+  }
+};
+
+/// \brief A parameter-free layer applying `Act` to `Width` features.
+template <typename Act, int Width>
+class Activation {
+  static_assert(Width > 0, "bmpc::nn::Activation: the width must be positive");
+  static_assert(Act::template check_width<Width>());
+
+ public:
+  static constexpr int in_dim = Width;
+  static constexpr int out_dim = Width;
+  static constexpr Index param_count = 0;
+
+  template <typename F>
+  static void for_each_tensor(F&& /*f*/) {}
+
+  template <typename S>
+  struct Tape {};
+
+  template <typename S>
+  void init(S* /*params*/, Rng& /*rng*/, bool /*is_last*/, const InitOptions& /*options*/) const {}
+
+  template <typename S>
+  void forward(const S* /*params*/, ConstBatchRef<S, Width> x, BatchRef<S, Width> y) const
+      noexcept {
+    y = x;
+    Act::forward(y);
+  }
+
+  template <typename S>
+  void forward_train(const S* params, ConstBatchRef<S, Width> x, BatchRef<S, Width> y,
+                     Tape<S>& /*tape*/, Rng& /*rng*/) const {
+    forward(params, x, y);
+  }
+
+  /// d_in = act'(x) ⊙ dy; `dx` may be nullptr when the input gradient is not needed.
+  template <typename S>
+  void backward(const S* /*params*/, ConstBatchRef<S, Width> x, ConstBatchRef<S, Width> y,
+                Tape<S>& /*tape*/, ConstBatchRef<S, Width> dy, S* /*grads*/,
+                BatchRef<S, Width>* dx) const {
+    if (dx == nullptr) return;
+    *dx = dy;
+    Act::backward(x, y, *dx);
+  }
+};
+
+template <int Width>
+using MishLayer = Activation<Mish, Width>;
+template <int Width, int Group = 8>
+using SimNormLayer = Activation<SimNorm<Group>, Width>;
+
+}  // namespace bmpc::nn

@@ -1,0 +1,118 @@
+#pragma once
+/// \file
+/// \brief `LayerNorm<Width>` over the features of each sample, as PyTorch's
+/// nn.LayerNorm: biased variance, eps inside the square root, learnable gain and bias.
+
+#include <Eigen/Core>
+#include <cmath>
+
+#include "bmpc/math/random.hpp"
+#include "bmpc/nn/init.hpp"
+#include "bmpc/nn/tensor.hpp"
+
+namespace bmpc::nn {
+
+/// \brief Layer normalisation: y = g ⊙ (x - mean) / sqrt(var + eps) + b per column.
+///
+/// Parameters in the arena: `ln.weight` (the gain g, Width), then `ln.bias` (Width).
+template <int Width>
+class LayerNorm {
+  static_assert(Width > 0, "bmpc::nn::LayerNorm<Width>: the width must be positive");
+
+ public:
+  static constexpr int in_dim = Width;
+  static constexpr int out_dim = Width;
+  static constexpr Index param_count = 2 * Index{Width};
+
+  double eps = 1e-5;  ///< added to the variance, as PyTorch's default
+
+  template <typename F>
+  static void for_each_tensor(F&& f) {
+    f("ln.weight", Index{0}, Index{Width}, Index{1});
+    f("ln.bias", Index{Width}, Index{Width}, Index{1});
+  }
+
+  /// What backward needs: the normalised input and 1 / sqrt(var + eps) per sample.
+  template <typename S>
+  struct Tape {
+    Batch<S, Width> xhat;
+    Eigen::Matrix<S, 1, Eigen::Dynamic> rstd;
+  };
+
+  template <typename S>
+  void init(S* params, Rng& /*rng*/, bool /*is_last*/, const InitOptions& /*options*/) const {
+    for (Index i = 0; i < Width; ++i) {
+      params[i] = S(1);
+      params[Width + i] = S(0);
+    }
+  }
+
+  /// Normalises `y` in place; with a tape, keeps what backward needs.
+  template <typename S, typename Y>
+  void normalize(const S* params, Y& y, Tape<S>* tape) const noexcept {
+    const Eigen::Map<const Eigen::Matrix<S, Width, 1>> gain(params);
+    const Eigen::Map<const Eigen::Matrix<S, Width, 1>> bias(params + Width);
+    const S eps_s = static_cast<S>(eps);
+    for (Index j = 0; j < y.cols(); ++j) {
+      auto col = y.col(j).array();
+      const S mean = col.mean();
+      col -= mean;
+      const S rstd = S(1) / std::sqrt(col.square().mean() + eps_s);
+      col *= rstd;
+      if (tape != nullptr) {
+        tape->xhat.col(j) = col.matrix();
+        tape->rstd(j) = rstd;
+      }
+      col = col * gain.array() + bias.array();
+    }
+  }
+
+  /// Backpropagates `d` in place (from dL/dy to dL/dx), accumulating dg and db.
+  template <typename S, typename D>
+  void backpropagate(const S* params, const Tape<S>& tape, D& d, S* grads) const noexcept {
+    const Eigen::Map<const Eigen::Matrix<S, Width, 1>> gain(params);
+    Eigen::Map<Eigen::Matrix<S, Width, 1>> dgain(grads);
+    Eigen::Map<Eigen::Matrix<S, Width, 1>> dbias(grads + Width);
+    for (Index j = 0; j < d.cols(); ++j) {
+      auto dj = d.col(j).array();
+      const auto xhat = tape.xhat.col(j).array();
+      dgain.array() += dj * xhat;
+      dbias.array() += dj;
+      dj *= gain.array();  // now dL/dxhat
+      const S mean_d = dj.mean();
+      const S mean_dx = (dj * xhat).mean();
+      dj = tape.rstd(j) * (dj - mean_d - xhat * mean_dx);
+    }
+  }
+
+  template <typename S>
+  void forward(const S* params, ConstBatchRef<S, Width> x, BatchRef<S, Width> y) const
+      noexcept {
+    y = x;
+    normalize<S>(params, y, nullptr);
+  }
+
+  template <typename S>
+  void forward_train(const S* params, ConstBatchRef<S, Width> x, BatchRef<S, Width> y,
+                     Tape<S>& tape, Rng& /*rng*/) const {
+    tape.xhat.resize(Width, x.cols());
+    tape.rstd.resize(1, x.cols());
+    y = x;
+    normalize<S>(params, y, &tape);
+  }
+
+  template <typename S>
+  void backward(const S* params, ConstBatchRef<S, Width> /*x*/, ConstBatchRef<S, Width> /*y*/,
+                Tape<S>& tape, ConstBatchRef<S, Width> dy, S* grads,
+                BatchRef<S, Width>* dx) const {
+    if (dx != nullptr) {
+      *dx = dy;
+      backpropagate<S>(params, tape, *dx, grads);
+    } else {
+      Batch<S, Width> d = dy;
+      backpropagate<S>(params, tape, d, grads);
+    }
+  }
+};
+
+}  // namespace bmpc::nn

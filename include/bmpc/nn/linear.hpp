@@ -1,0 +1,87 @@
+#pragma once
+/// \file
+/// \brief `Linear<In, Out>`: y = W x + b on a batch (features × samples).
+
+#include <Eigen/Core>
+
+#include "bmpc/math/random.hpp"
+#include "bmpc/nn/init.hpp"
+#include "bmpc/nn/tensor.hpp"
+
+namespace bmpc::nn {
+
+/// \brief A fully connected layer, y = W x + b.
+///
+/// Parameters in the arena: `linear.weight` (Out × In, column-major), then
+/// `linear.bias` (Out).
+/// \tparam In  input features
+/// \tparam Out output features
+template <int In, int Out>
+class Linear {
+  static_assert(In > 0 && Out > 0, "bmpc::nn::Linear<In, Out>: widths must be positive");
+
+ public:
+  static constexpr int in_dim = In;
+  static constexpr int out_dim = Out;
+  static constexpr Index weight_count = Index{In} * Out;
+  static constexpr Index param_count = weight_count + Out;
+
+  template <typename F>
+  static void for_each_tensor(F&& f) {
+    f("linear.weight", Index{0}, Index{Out}, Index{In});
+    f("linear.bias", weight_count, Index{Out}, Index{1});
+  }
+
+  template <typename S>
+  struct Tape {};
+
+  template <typename S>
+  static auto weight(const S* params) {
+    return Eigen::Map<const Eigen::Matrix<S, Out, In>>(params);
+  }
+  template <typename S>
+  static auto bias(const S* params) {
+    return Eigen::Map<const Eigen::Matrix<S, Out, 1>>(params + weight_count);
+  }
+
+  template <typename S>
+  void init(S* params, Rng& rng, bool is_last, const InitOptions& options) const {
+    init_linear(params, params + weight_count, In, Out, rng, is_last, options);
+  }
+
+  template <typename S>
+  void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y) const noexcept {
+    y.noalias() = weight(params) * x;
+    y.colwise() += bias(params);
+  }
+
+  template <typename S>
+  void forward_train(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
+                     Tape<S>& /*tape*/, Rng& /*rng*/) const {
+    forward(params, x, y);
+  }
+
+  /// Accumulates dW += dy xᵀ and db += Σ_columns dy into `grads`; writes dx = Wᵀ dy
+  /// unless `dx` is nullptr.
+  template <typename S>
+  void backward(const S* params, ConstBatchRef<S, In> x, ConstBatchRef<S, Out> /*y*/,
+                Tape<S>& /*tape*/, ConstBatchRef<S, Out> dy, S* grads,
+                BatchRef<S, In>* dx) const {
+    accumulate(params, x, dy, grads, dx);
+  }
+
+  /// The shared backward of Linear and NormedLinear, given the gradient at W x + b.
+  template <typename S>
+  static void accumulate(const S* params, ConstBatchRef<S, In> x, ConstBatchRef<S, Out> d,
+                         S* grads, BatchRef<S, In>* dx) {
+    // A run-time-sized view: Eigen's unrolling heuristics overflow on fixed 512 × 512
+    // destinations.
+    Eigen::Map<Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>> dw(grads, Out, In);
+    Eigen::Map<Eigen::Matrix<S, Out, 1>> db(grads + weight_count);
+    dw.noalias() += d * x.transpose();
+    db += d.rowwise().sum();
+    if (dx != nullptr) dx->noalias() = weight(params).transpose() * d;
+  }
+};
+
+}  // namespace bmpc::nn

@@ -1,0 +1,244 @@
+#pragma once
+/// \file
+/// \brief `Mlp<S, Layers...>`: layers composed in sequence, with one flat parameter
+/// arena, an allocation-free inference forward, and a training forward/backward.
+
+#include <Eigen/Core>
+#include <array>
+#include <cstddef>
+#include <string>
+#include <tuple>
+#include <utility>
+#include <vector>
+
+#include "bmpc/detail/macros.hpp"
+#include "bmpc/math/random.hpp"
+#include "bmpc/nn/init.hpp"
+#include "bmpc/nn/tensor.hpp"
+
+namespace bmpc::nn {
+
+namespace detail {
+
+/// Instantiated for each pair of adjacent layers; fires when their widths differ.
+template <typename Layer, typename Next>
+struct WidthsChain {
+  static_assert(Layer::out_dim == Next::in_dim,
+                "bmpc::nn::Mlp: consecutive layers do not chain: a layer's out_dim must "
+                "equal the next layer's in_dim (see the two layer types below)");
+  static constexpr bool value = true;
+};
+
+template <typename Tuple, std::size_t... I>
+constexpr bool widths_chain(std::index_sequence<I...>) {
+  return (WidthsChain<std::tuple_element_t<I, Tuple>, std::tuple_element_t<I + 1, Tuple>>::value &&
+          ... && true);
+}
+
+}  // namespace detail
+
+/// \brief A multi-layer network with compile-time widths.
+///
+/// The parameters of all layers live in one flat arena of `param_count` scalars
+/// (layer i at `offsets[i]`); gradients, Adam moments and Polyak targets use the same
+/// layout. Batches are features × samples.
+/// \tparam S      scalar type (float, or double for gradient checks)
+/// \tparam Layers the layers, e.g. NormedLinear<16, 12>, Linear<12, 101>; each layer's
+///                out_dim must equal the next one's in_dim
+template <typename S, typename... Layers>
+class Mlp {
+  static_assert(sizeof...(Layers) > 0, "bmpc::nn::Mlp: a network needs at least one layer");
+  using LayerTuple = std::tuple<Layers...>;
+  static_assert(detail::widths_chain<LayerTuple>(
+      std::make_index_sequence<sizeof...(Layers) - 1>{}));
+
+ public:
+  using Scalar = S;
+  static constexpr std::size_t num_layers = sizeof...(Layers);
+  template <std::size_t I>
+  using LayerAt = std::tuple_element_t<I, LayerTuple>;
+
+  /// widths[0] is the input width, widths[i + 1] the output width of layer i.
+  static constexpr std::array<int, num_layers + 1> widths{LayerAt<0>::in_dim,
+                                                          Layers::out_dim...};
+  static constexpr int in_dim = widths.front();
+  static constexpr int out_dim = widths.back();
+
+  /// offsets[i]: where layer i's parameters start in the arena.
+  static constexpr std::array<Index, num_layers> offsets = [] {
+    std::array<Index, num_layers> out{};
+    const std::array<Index, num_layers> counts{Layers::param_count...};
+    Index at = 0;
+    for (std::size_t i = 0; i < num_layers; ++i) {
+      out[i] = at;
+      at += counts[i];
+    }
+    return out;
+  }();
+  static constexpr Index param_count = (Index{0} + ... + Layers::param_count);
+
+  /// The widest hidden activation (0 for a single layer): sizes the inference scratch.
+  static constexpr int max_hidden_width = [] {
+    int w = 0;
+    for (std::size_t i = 1; i < num_layers; ++i) w = widths[i] > w ? widths[i] : w;
+    return w;
+  }();
+
+ private:
+  template <std::size_t... I>
+  static auto acts_type(std::index_sequence<I...>) -> std::tuple<Batch<S, widths[I]>...>;
+
+ public:
+  /// Scratch for the inference forward, sized once for at most `capacity` samples.
+  struct Workspace {
+    Arena<S> ping, pong;
+    Index capacity = 0;
+  };
+
+  /// What a training forward keeps for backward: every activation and each layer's tape.
+  struct Tape {
+    decltype(acts_type(std::make_index_sequence<num_layers + 1>{})) acts;
+    decltype(acts_type(std::make_index_sequence<num_layers + 1>{})) grads;
+    std::tuple<typename Layers::template Tape<S>...> layers;
+
+    /// The output of the last training forward.
+    const Batch<S, out_dim>& output() const { return std::get<num_layers>(acts); }
+    /// The input of the last training forward.
+    const Batch<S, in_dim>& input() const { return std::get<0>(acts); }
+  };
+
+  Mlp() = default;
+
+  template <std::size_t I>
+  LayerAt<I>& layer() noexcept { return std::get<I>(layers_); }
+  template <std::size_t I>
+  const LayerAt<I>& layer() const noexcept { return std::get<I>(layers_); }
+
+  /// Visits every parameter tensor: f(const TensorInfo&), names "layer<i>.<tensor>".
+  template <typename F>
+  static void for_each_tensor(F&& f) {
+    visit_tensors(f, std::make_index_sequence<num_layers>{});
+  }
+
+  static std::vector<TensorInfo> tensors() {
+    std::vector<TensorInfo> out;
+    for_each_tensor([&](const TensorInfo& t) { out.push_back(t); });
+    return out;
+  }
+
+  /// A zero-filled arena for this network's parameters (or gradients).
+  static Arena<S> make_arena() { return Arena<S>::Zero(param_count); }
+
+  /// Initialises `params` (param_count scalars) as `options` says (spec §1 by default).
+  void init(S* params, Rng& rng, const InitOptions& options = {}) const {
+    options.validate();
+    init_layers(params, rng, options, std::make_index_sequence<num_layers>{});
+  }
+
+  Workspace make_workspace(Index capacity) const {
+    Workspace ws;
+    ws.capacity = capacity;
+    ws.ping.resize(Index{max_hidden_width} * capacity);
+    ws.pong.resize(Index{max_hidden_width} * capacity);
+    return ws;
+  }
+
+  /// Inference forward (no dropout, keeps nothing, allocates nothing):
+  /// y = net(x) for x.cols() ≤ ws.capacity samples.
+  BMPC_NONBLOCKING void forward(const S* params, ConstBatchRef<S, in_dim> x,
+                                BatchRef<S, out_dim> y, Workspace& ws) const noexcept {
+    BMPC_ASSERT(x.cols() <= ws.capacity, "Mlp::forward: batch larger than the workspace");
+    BMPC_ASSERT(y.cols() == x.cols(), "Mlp::forward: output and input batch sizes differ");
+    forward_from<0>(params, x, y, ws);
+  }
+
+  /// Inference forward that allocates its result and scratch (convenience).
+  Batch<S, out_dim> forward(const S* params, ConstBatchRef<S, in_dim> x) const {
+    Batch<S, out_dim> y(out_dim, x.cols());
+    Workspace ws = make_workspace(x.cols());
+    forward(params, x, y, ws);
+    return y;
+  }
+
+  /// Training forward: keeps every activation in `tape` (dropout active, drawn from rng).
+  const Batch<S, out_dim>& forward_train(const S* params, ConstBatchRef<S, in_dim> x,
+                                         Tape& tape, Rng& rng) const {
+    std::get<0>(tape.acts) = x;
+    train_from<0>(params, tape, rng);
+    return tape.output();
+  }
+
+  /// Backward of the last training forward: accumulates dL/dθ into `grads`
+  /// (param_count scalars) and writes dL/dx into `dx`.
+  void backward(const S* params, Tape& tape, ConstBatchRef<S, out_dim> dy, S* grads,
+                BatchRef<S, in_dim> dx) const {
+    backward_from<num_layers - 1>(params, tape, dy, grads, &dx);
+  }
+
+  /// Backward without the input gradient (saves the first layer's Wᵀ dy).
+  void backward(const S* params, Tape& tape, ConstBatchRef<S, out_dim> dy, S* grads) const {
+    backward_from<num_layers - 1>(params, tape, dy, grads, nullptr);
+  }
+
+ private:
+  template <typename F, std::size_t... I>
+  static void visit_tensors(F& f, std::index_sequence<I...>) {
+    (LayerAt<I>::for_each_tensor([&](const char* name, Index offset, Index rows, Index cols) {
+       f(TensorInfo{"layer" + std::to_string(I) + "." + name, offsets[I] + offset, rows, cols});
+     }),
+     ...);
+  }
+
+  template <std::size_t... I>
+  void init_layers(S* params, Rng& rng, const InitOptions& options,
+                   std::index_sequence<I...>) const {
+    (std::get<I>(layers_).init(params + offsets[I], rng, I + 1 == num_layers, options), ...);
+  }
+
+  template <std::size_t I, typename X>
+  void forward_from(const S* params, const X& x, BatchRef<S, out_dim>& y,
+                    Workspace& ws) const noexcept {
+    if constexpr (I + 1 == num_layers) {
+      std::get<I>(layers_).template forward<S>(params + offsets[I], x, y);
+    } else {
+      constexpr int width = widths[I + 1];
+      S* buffer = (I % 2 == 0 ? ws.ping : ws.pong).data();
+      Eigen::Map<Batch<S, width>> out(buffer, width, x.cols());
+      std::get<I>(layers_).template forward<S>(params + offsets[I], x, out);
+      forward_from<I + 1>(params, out, y, ws);
+    }
+  }
+
+  template <std::size_t I>
+  void train_from(const S* params, Tape& tape, Rng& rng) const {
+    const auto& in = std::get<I>(tape.acts);
+    auto& out = std::get<I + 1>(tape.acts);
+    out.resize(widths[I + 1], in.cols());
+    std::get<I>(layers_).template forward_train<S>(params + offsets[I], in, out,
+                                                   std::get<I>(tape.layers), rng);
+    if constexpr (I + 1 < num_layers) train_from<I + 1>(params, tape, rng);
+  }
+
+  template <std::size_t I>
+  void backward_from(const S* params, Tape& tape, ConstBatchRef<S, widths[I + 1]> dy,
+                     S* grads, BatchRef<S, in_dim>* dx) const {
+    const auto& layer = std::get<I>(layers_);
+    if constexpr (I == 0) {
+      layer.template backward<S>(params + offsets[0], std::get<0>(tape.acts),
+                                 std::get<1>(tape.acts), std::get<0>(tape.layers), dy,
+                                 grads + offsets[0], dx);
+    } else {
+      auto& d_in = std::get<I>(tape.grads);
+      d_in.resize(widths[I], dy.cols());
+      BatchRef<S, widths[I]> d_in_ref(d_in);
+      layer.template backward<S>(params + offsets[I], std::get<I>(tape.acts),
+                                 std::get<I + 1>(tape.acts), std::get<I>(tape.layers), dy,
+                                 grads + offsets[I], &d_in_ref);
+      backward_from<I - 1>(params, tape, d_in, grads, dx);
+    }
+  }
+
+  LayerTuple layers_;
+};
+
+}  // namespace bmpc::nn

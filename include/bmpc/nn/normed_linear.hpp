@@ -1,0 +1,116 @@
+#pragma once
+/// \file
+/// \brief `NormedLinear<In, Out, Act>`: Linear → dropout (training only) → LayerNorm →
+/// activation, the building block of every spec network (spec §1).
+
+#include <Eigen/Core>
+
+#include "bmpc/error.hpp"
+#include "bmpc/math/random.hpp"
+#include "bmpc/nn/activation.hpp"
+#include "bmpc/nn/init.hpp"
+#include "bmpc/nn/layer_norm.hpp"
+#include "bmpc/nn/linear.hpp"
+#include "bmpc/nn/tensor.hpp"
+
+namespace bmpc::nn {
+
+/// \brief y = act(LayerNorm(dropout(W x + b))).
+///
+/// Parameters in the arena: `linear.weight`, `linear.bias`, `ln.weight`, `ln.bias`.
+/// Dropout is inverted (kept entries scaled by 1 / (1 - p)) and active only in
+/// forward_train; its mask comes from the generator passed in.
+/// \tparam In  input features
+/// \tparam Out output features
+/// \tparam Act Mish (default), SimNorm<G> or Identity
+template <int In, int Out, typename Act = Mish>
+class NormedLinear {
+  static_assert(Act::template check_width<Out>());
+
+ public:
+  using Activation = Act;
+  static constexpr int in_dim = In;
+  static constexpr int out_dim = Out;
+  static constexpr Index ln_offset = Linear<In, Out>::param_count;
+  static constexpr Index param_count = ln_offset + LayerNorm<Out>::param_count;
+
+  NormedLinear() = default;
+  explicit NormedLinear(double dropout) { set_dropout(dropout); }
+
+  /// Sets the dropout probability p ∈ [0, 1).
+  void set_dropout(double p) {
+    if (!(p >= 0.0 && p < 1.0)) throw ConfigError("NormedLinear: dropout must be in [0, 1)");
+    dropout_ = p;
+  }
+  double dropout() const noexcept { return dropout_; }
+
+  template <typename F>
+  static void for_each_tensor(F&& f) {
+    Linear<In, Out>::for_each_tensor(f);
+    LayerNorm<Out>::for_each_tensor(
+        [&](const char* name, Index offset, Index rows, Index cols) {
+          f(name, ln_offset + offset, rows, cols);
+        });
+  }
+
+  template <typename S>
+  struct Tape {
+    typename LayerNorm<Out>::template Tape<S> ln;
+    Batch<S, Out> mask;  ///< dropout mask, scaled by 1 / (1 - p); empty without dropout
+    Batch<S, Out> pre;   ///< activation input, kept only when Act needs it
+    Batch<S, Out> d;     ///< backward scratch
+  };
+
+  template <typename S>
+  void init(S* params, Rng& rng, bool is_last, const InitOptions& options) const {
+    linear_.init(params, rng, is_last, options);
+    norm_.init(params + ln_offset, rng, is_last, options);
+  }
+
+  template <typename S>
+  void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y) const noexcept {
+    linear_.forward(params, x, y);
+    norm_.template normalize<S>(params + ln_offset, y, nullptr);
+    Act::forward(y);
+  }
+
+  template <typename S>
+  void forward_train(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
+                     Tape<S>& tape, Rng& rng) const {
+    const Index n = x.cols();
+    linear_.forward(params, x, y);
+    if (dropout_ > 0.0) {
+      const S keep_scale = static_cast<S>(1.0 / (1.0 - dropout_));
+      tape.mask.resize(Out, n);
+      for (Index i = 0; i < tape.mask.size(); ++i) {
+        tape.mask.data()[i] = rng.uniform() < dropout_ ? S(0) : keep_scale;
+      }
+      y.array() *= tape.mask.array();
+    } else {
+      tape.mask.resize(Out, 0);
+    }
+    tape.ln.xhat.resize(Out, n);
+    tape.ln.rstd.resize(1, n);
+    norm_.template normalize<S>(params + ln_offset, y, &tape.ln);
+    if constexpr (Act::needs_input) tape.pre = y;
+    Act::forward(y);
+  }
+
+  template <typename S>
+  void backward(const S* params, ConstBatchRef<S, In> x, ConstBatchRef<S, Out> y,
+                Tape<S>& tape, ConstBatchRef<S, Out> dy, S* grads,
+                BatchRef<S, In>* dx) const {
+    tape.d = dy;
+    Act::backward(tape.pre, y, tape.d);
+    norm_.template backpropagate<S>(params + ln_offset, tape.ln, tape.d, grads + ln_offset);
+    if (tape.mask.cols() != 0) tape.d.array() *= tape.mask.array();
+    Linear<In, Out>::template accumulate<S>(params, x, tape.d, grads, dx);
+  }
+
+ private:
+  Linear<In, Out> linear_;
+  LayerNorm<Out> norm_;
+  double dropout_ = 0.0;
+};
+
+}  // namespace bmpc::nn

@@ -1,0 +1,120 @@
+#pragma once
+/// \file
+/// \brief What is done to a whole parameter arena: Adam, gradient zeroing, global-norm
+/// clipping, Polyak averaging. All of it is a flat loop over arenas that share one
+/// layout (see Mlp), or over any segment of such an arena.
+
+#include <Eigen/Core>
+#include <cmath>
+#include <initializer_list>
+
+#include "bmpc/detail/macros.hpp"
+#include "bmpc/error.hpp"
+#include "bmpc/nn/tensor.hpp"
+
+namespace bmpc::nn {
+
+template <typename S>
+using ArenaRef = Eigen::Ref<Arena<S>>;
+template <typename S>
+using ConstArenaRef = Eigen::Ref<const Arena<S>>;
+
+/// \brief Adam hyperparameters (Kingma and Ba, 2015), PyTorch's update form, no weight
+/// decay. Spec §3: lr 3e-4, β = (0.9, 0.999), eps 1e-8 (1e-5 for the policy).
+struct AdamConfig {
+  double lr = 3e-4;
+  double beta1 = 0.9;
+  double beta2 = 0.999;
+  double eps = 1e-8;
+
+  void validate() const {
+    if (!(lr >= 0.0) || !std::isfinite(lr)) throw ConfigError("AdamConfig: lr must be finite and >= 0");
+    if (!(beta1 >= 0.0 && beta1 < 1.0)) throw ConfigError("AdamConfig: beta1 must be in [0, 1)");
+    if (!(beta2 >= 0.0 && beta2 < 1.0)) throw ConfigError("AdamConfig: beta2 must be in [0, 1)");
+    if (!(eps > 0.0)) throw ConfigError("AdamConfig: eps must be > 0");
+  }
+};
+
+/// \brief Adam's state for one parameter group: the moments, in the group's layout, and
+/// the step count. Groups with their own lr / eps each have an AdamConfig and an AdamState.
+template <typename S>
+struct AdamState {
+  Arena<S> exp_avg;     ///< first moment m
+  Arena<S> exp_avg_sq;  ///< second moment v
+  long step = 0;
+
+  explicit AdamState(Index size = 0)
+      : exp_avg(Arena<S>::Zero(size)), exp_avg_sq(Arena<S>::Zero(size)) {}
+  Index size() const { return exp_avg.size(); }
+  void reset() {
+    exp_avg.setZero();
+    exp_avg_sq.setZero();
+    step = 0;
+  }
+};
+
+/// One Adam step on a parameter group:
+/// m ← m + (1-β₁)(g - m), v ← β₂ v + (1-β₂) g²,
+/// θ ← θ - (lr / (1-β₁ᵗ)) · m / (√v / √(1-β₂ᵗ) + eps).
+template <typename S>
+void adam_step(const AdamConfig& config, AdamState<S>& state, ArenaRef<S> params,
+               ConstArenaRef<S> grads) noexcept {
+  BMPC_ASSERT(params.size() == state.size() && grads.size() == state.size(),
+              "adam_step: parameter, gradient and state sizes differ");
+  ++state.step;
+  const double t = static_cast<double>(state.step);
+  const double bias1 = 1.0 - std::pow(config.beta1, t);
+  const double bias2 = 1.0 - std::pow(config.beta2, t);
+  const S step_size = static_cast<S>(config.lr / bias1);
+  const S bias2_sqrt = static_cast<S>(std::sqrt(bias2));
+  const S one_minus_beta1 = static_cast<S>(1.0 - config.beta1);
+  const S beta2 = static_cast<S>(config.beta2);
+  const S one_minus_beta2 = static_cast<S>(1.0 - config.beta2);
+  const S eps = static_cast<S>(config.eps);
+  auto m = state.exp_avg.array();
+  auto v = state.exp_avg_sq.array();
+  const auto g = grads.array();
+  m += one_minus_beta1 * (g - m);
+  v = beta2 * v + one_minus_beta2 * g * g;
+  params.array() -= step_size * m / (v.sqrt() / bias2_sqrt + eps);
+}
+
+/// The global L2 norm over several gradient arenas (or segments).
+template <typename S>
+S global_norm(std::initializer_list<ConstArenaRef<S>> grads) noexcept {
+  S sum = S(0);
+  for (const auto& g : grads) sum += g.squaredNorm();
+  return std::sqrt(sum);
+}
+
+/// Global-norm clipping (spec §3): scales every gradient by
+/// min(1, max_norm / (‖g‖ + eps)), ‖g‖ the L2 norm over all of them. Returns ‖g‖
+/// before clipping.
+template <typename S>
+S clip_grad_norm(std::initializer_list<ArenaRef<S>> grads, S max_norm,
+                 S eps = S(1e-6)) noexcept {
+  S sum = S(0);
+  for (const auto& g : grads) sum += g.squaredNorm();
+  const S norm = std::sqrt(sum);
+  const S coef = max_norm / (norm + eps);
+  if (coef < S(1)) {
+    for (auto g : grads) g *= coef;
+  }
+  return norm;
+}
+
+/// The clip coefficient min(1, max_norm / (norm + eps)) that clip_grad_norm applies.
+template <typename S>
+S clip_coefficient(S norm, S max_norm, S eps = S(1e-6)) noexcept {
+  const S coef = max_norm / (norm + eps);
+  return coef < S(1) ? coef : S(1);
+}
+
+/// Polyak averaging of a target copy, θ̄ ← θ̄ + τ (θ - θ̄) (spec §1, τ = 0.01).
+template <typename S>
+void polyak_update(ArenaRef<S> target, ConstArenaRef<S> source, S tau) noexcept {
+  BMPC_ASSERT(target.size() == source.size(), "polyak_update: sizes differ");
+  target += tau * (source - target);
+}
+
+}  // namespace bmpc::nn

@@ -1,0 +1,40 @@
+#pragma once
+/// \file
+/// \brief Shapes shared by every layer: batches (features × samples) and the flat
+/// parameter arena with its table of named tensors.
+
+#include <Eigen/Core>
+#include <string>
+
+namespace bmpc::nn {
+
+using Index = Eigen::Index;
+
+/// A batch: `Rows` features × one column per sample (column-major, samples contiguous).
+template <typename S, int Rows>
+using Batch = Eigen::Matrix<S, Rows, Eigen::Dynamic>;
+
+/// A writable view of a batch (a whole Batch, a Map, or a block of one; no copy).
+template <typename S, int Rows>
+using BatchRef = Eigen::Ref<Batch<S, Rows>>;
+
+/// A read-only view of a batch.
+template <typename S, int Rows>
+using ConstBatchRef = Eigen::Ref<const Batch<S, Rows>>;
+
+/// A flat, heap-allocated block of scalars: the storage of a network's parameters,
+/// gradients, optimiser moments and Polyak target, all in one layout.
+template <typename S>
+using Arena = Eigen::Matrix<S, Eigen::Dynamic, 1>;
+
+/// One parameter tensor inside an arena, stored column-major as rows × cols.
+/// A Linear weight is out × in, so its shape reads as PyTorch's `[out, in]`.
+struct TensorInfo {
+  std::string name;  ///< e.g. "layer0.linear.weight"
+  Index offset;      ///< first scalar inside the arena
+  Index rows;
+  Index cols;
+  Index size() const { return rows * cols; }
+};
+
+}  // namespace bmpc::nn

@@ -1,0 +1,71 @@
+find_package(Catch2 2.13 REQUIRED)
+include(Catch)
+
+# Warnings for our own code; Eigen and Catch2 come in as system headers.
+add_library(bmpc_test_options INTERFACE)
+target_compile_options(bmpc_test_options INTERFACE -Wall -Wextra -Wpedantic)
+target_link_libraries(bmpc_test_options INTERFACE bmpc::bmpc Catch2::Catch2)
+target_include_directories(bmpc_test_options INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+
+add_library(bmpc_test_main OBJECT support/catch_main.cpp)
+target_link_libraries(bmpc_test_main PRIVATE Catch2::Catch2)
+
+# One executable per folder of tests; every Catch2 test case becomes a ctest test.
+function(bmpc_add_test name)
+  add_executable(${name} ${ARGN} $<TARGET_OBJECTS:bmpc_test_main>)
+  target_link_libraries(${name} PRIVATE bmpc_test_options)
+  catch_discover_tests(${name} TEST_PREFIX "${name}: ")
+endfunction()
+
+bmpc_add_test(math_tests math/random_test.cpp)
+bmpc_add_test(nn_tests
+  nn/gradient_test.cpp
+  nn/init_test.cpp
+  nn/layers_test.cpp
+  nn/mlp_test.cpp
+  nn/optim_test.cpp)
+find_package(Threads REQUIRED)
+target_link_libraries(nn_tests PRIVATE Threads::Threads)
+
+# Every public header compiles on its own (it includes what it uses).
+file(GLOB_RECURSE bmpc_public_headers RELATIVE ${PROJECT_SOURCE_DIR}/include
+  CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/bmpc/*.hpp)
+set(header_check_sources)
+foreach(header IN LISTS bmpc_public_headers)
+  string(MAKE_C_IDENTIFIER ${header} stem)
+  set(tu ${CMAKE_CURRENT_BINARY_DIR}/header_check/${stem}.cpp)
+  file(CONFIGURE OUTPUT ${tu} CONTENT "#include \"${header}\"\n#include \"${header}\"\n")
+  list(APPEND header_check_sources ${tu})
+endforeach()
+add_library(bmpc_header_check OBJECT ${header_check_sources})
+target_link_libraries(bmpc_header_check PRIVATE bmpc_test_options)
+
+# Compile-error tests: each failing case must fail with the stated message, and its
+# twin (the same file without BMPC_COMPILE_FAIL) must compile.
+set(compile_includes "${PROJECT_SOURCE_DIR}/include|$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,|>")
+function(bmpc_add_compile_test name source regex)
+  foreach(mode fail pass)
+    add_test(NAME "compile_${mode}: ${name}"
+      COMMAND ${CMAKE_COMMAND}
+        -DCXX=${CMAKE_CXX_COMPILER}
+        -DINCLUDES=${compile_includes}
+        -DSOURCE=${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/${source}
+        -DEXPECT=${mode}
+        -DREGEX=${regex}
+        -P ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/check.cmake)
+  endforeach()
+endfunction()
+bmpc_add_compile_test(mlp_widths_must_chain mlp_widths.cpp
+  "consecutive layers do not chain: a layer's out_dim must equal the next layer's in_dim")
+bmpc_add_compile_test(simnorm_width_must_divide simnorm_width.cpp
+  "the layer width must be a multiple of the SimNorm group size")
+
+# The installed package works for a consumer that uses find_package(bmpc).
+add_test(NAME "package: install and find_package"
+  COMMAND ${CMAKE_COMMAND}
+    -DBUILD_DIR=${PROJECT_BINARY_DIR}
+    -DCONSUMER_DIR=${CMAKE_CURRENT_SOURCE_DIR}/package/consumer
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/package_test
+    -DCXX=${CMAKE_CXX_COMPILER}
+    -DGENERATOR=${CMAKE_GENERATOR}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run.cmake)

@@ -1,0 +1,127 @@
+// Forward values of LayerNorm, Mish, SimNorm and Linear against hand-computed numbers.
+
+#include <catch2/catch.hpp>
+
+#include "bmpc/nn.hpp"
+#include "support/finite_difference.hpp"
+
+using namespace bmpc;
+using namespace bmpc::nn;
+using Catch::Matchers::WithinAbs;
+using Catch::Matchers::WithinRel;
+
+TEST_CASE("Mish matches x tanh(log(1 + e^x))", "[nn][mish]") {
+  // Reference values: x * tanh(log1p(exp(x))) in double precision.
+  const double x[] = {-3.0, -1.0, 0.0, 0.5, 1.0, 5.0, 25.0};
+  const double expected[] = {-0.1456474612756246, -0.30340146137410895, 0.0,
+                             0.3752452113048951,  0.8650983882673103,   4.999552077529406,
+                             25.0};
+  Batch<double, 7> in(7, 1), out(7, 1);
+  for (int i = 0; i < 7; ++i) in(i, 0) = x[i];
+  MishLayer<7>{}.forward<double>(nullptr, in, out);
+  for (int i = 0; i < 7; ++i) {
+    INFO("x = " << x[i]);
+    CHECK_THAT(out(i, 0), WithinRel(expected[i], 1e-14) || WithinAbs(expected[i], 1e-300));
+  }
+
+  SECTION("float agrees and stays finite far out") {
+    Batch<float, 3> f(3, 1), fo(3, 1);
+    f << -200.f, 1.f, 200.f;
+    MishLayer<3>{}.forward<float>(nullptr, f, fo);
+    CHECK(fo.allFinite());
+    CHECK_THAT(fo(1, 0), WithinRel(0.8650983882673103f, 1e-6f));
+    CHECK(fo(2, 0) == 200.f);
+    CHECK(std::abs(fo(0, 0)) < 1e-30f);
+  }
+}
+
+TEST_CASE("LayerNorm normalises each sample with the biased variance", "[nn][layernorm]") {
+  LayerNorm<4> ln;
+  Arena<double> params(LayerNorm<4>::param_count);
+  Rng rng(0);
+  ln.init(params.data(), rng, false, InitOptions{});
+  CHECK(params.head(4).isOnes());
+  CHECK(params.tail(4).isZero());
+  // x = (1, 2, 3, 4): mean 2.5, biased variance 1.25, y = (x - 2.5) / sqrt(1.25 + 1e-5).
+  Batch<double, 4> x(4, 2), y(4, 2);
+  x.col(0) << 1, 2, 3, 4;
+  x.col(1).setConstant(7.0);  // constant: the output is the bias
+  ln.forward<double>(params.data(), x, y);
+  CHECK_THAT(y(0, 0), WithinRel(-1.3416354199689269, 1e-14));
+  CHECK_THAT(y(1, 0), WithinRel(-0.447211806656309, 1e-14));
+  CHECK_THAT(y(2, 0), WithinRel(0.447211806656309, 1e-14));
+  CHECK_THAT(y(3, 0), WithinRel(1.3416354199689269, 1e-14));
+  CHECK(y.col(1).isZero());
+
+  SECTION("gain and bias") {
+    LayerNorm<3> ln3;
+    Arena<double> p(6);
+    p << 2.0, 1.0, 0.5, 0.1, 0.0, -0.1;
+    Batch<double, 3> a(3, 1), b(3, 1);
+    a << 0.5, -1.0, 2.0;  // mean 0.5, variance 1.5
+    ln3.forward<double>(p.data(), a, b);
+    CHECK_THAT(b(0, 0), WithinAbs(0.1, 1e-15));
+    CHECK_THAT(b(1, 0), WithinRel(-1.2247407889290967, 1e-14));
+    CHECK_THAT(b(2, 0), WithinRel(0.5123703944645484, 1e-14));
+  }
+}
+
+TEST_CASE("SimNorm makes each group a probability vector", "[nn][simnorm]") {
+  Rng rng(3);
+  Batch<double, 24> x(24, 5), y(24, 5);
+  test::fill_normal(x, rng, 4.0);
+  x(3, 2) += 700.0;  // a huge entry must not overflow: the softmax subtracts the max
+  SimNormLayer<24, 8>{}.forward<double>(nullptr, x, y);
+  CHECK(y.allFinite());
+  CHECK((y.array() >= 0.0).all());
+  for (Index j = 0; j < 5; ++j) {
+    for (Index g = 0; g < 3; ++g) {
+      CHECK_THAT(y.col(j).segment<8>(g * 8).sum(), WithinAbs(1.0, 1e-14));
+    }
+  }
+  CHECK_THAT(y(3, 2), WithinAbs(1.0, 1e-14));
+  // Softmax of (0, log 3) is (1/4, 3/4).
+  Batch<double, 2> two(2, 1), two_out(2, 1);
+  two << 0.0, std::log(3.0);
+  SimNormLayer<2, 2>{}.forward<double>(nullptr, two, two_out);
+  CHECK_THAT(two_out(0, 0), WithinRel(0.25, 1e-14));
+  CHECK_THAT(two_out(1, 0), WithinRel(0.75, 1e-14));
+}
+
+TEST_CASE("Linear computes W x + b with W stored out x in", "[nn][linear]") {
+  Arena<double> p(Linear<2, 3>::param_count);
+  p << 1, 2, 3, 4, 5, 6,  // W column-major: W = [1 4; 2 5; 3 6]
+      0.5, -0.5, 1.0;     // b
+  Batch<double, 2> x(2, 1);
+  x << 1, -1;
+  Batch<double, 3> y(3, 1);
+  Linear<2, 3>{}.forward<double>(p.data(), x, y);
+  CHECK(y(0, 0) == 1 - 4 + 0.5);
+  CHECK(y(1, 0) == 2 - 5 - 0.5);
+  CHECK(y(2, 0) == 3 - 6 + 1.0);
+}
+
+TEST_CASE("NormedLinear dropout is inverted, seeded and training-only", "[nn][dropout]") {
+  NormedLinear<16, 64, Identity> layer(0.25);
+  Rng init_rng(5);
+  Arena<double> p(decltype(layer)::param_count);
+  layer.init(p.data(), init_rng, false, InitOptions{});
+  Batch<double, 16> x(16, 50);
+  test::fill_normal(x, init_rng);
+  Batch<double, 64> eval_a(64, 50), eval_b(64, 50), train_a(64, 50), train_b(64, 50);
+  layer.forward<double>(p.data(), x, eval_a);
+  layer.forward<double>(p.data(), x, eval_b);
+  CHECK(eval_a == eval_b);
+
+  decltype(layer)::Tape<double> tape_a, tape_b;
+  Rng rng_a(9), rng_b(9);
+  layer.forward_train<double>(p.data(), x, train_a, tape_a, rng_a);
+  layer.forward_train<double>(p.data(), x, train_b, tape_b, rng_b);
+  CHECK(train_a == train_b);  // same seed, same mask
+  CHECK(train_a != eval_a);
+  const Index dropped = (tape_a.mask.array() == 0.0).count();
+  const double fraction = static_cast<double>(dropped) / static_cast<double>(tape_a.mask.size());
+  CHECK_THAT(fraction, WithinAbs(0.25, 0.03));
+  CHECK(((tape_a.mask.array() == 0.0) || (tape_a.mask.array() == 1.0 / 0.75)).all());
+  CHECK_THROWS_AS(layer.set_dropout(1.0), ConfigError);
+}
