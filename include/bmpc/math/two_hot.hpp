@@ -1,0 +1,154 @@
+#pragma once
+/// \file
+/// \brief Discrete regression (spec §1): symlog / symexp, two-hot encoding over a
+/// uniform support in symlog space, decoding, and the soft cross-entropy with its
+/// gradient. Logits are batches of `Bins` rows × one column per sample.
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <type_traits>
+
+#include "bmpc/error.hpp"
+
+namespace bmpc {
+
+/// symlog(x) = sign(x) · log(1 + |x|).
+template <typename S>
+S symlog(S x) noexcept {
+  return std::copysign(std::log(S(1) + std::abs(x)), x);
+}
+
+/// symexp(y) = sign(y) · (exp|y| - 1), the inverse of symlog.
+template <typename S>
+S symexp(S y) noexcept {
+  return std::copysign(std::exp(std::abs(y)) - S(1), y);
+}
+
+/// \brief Two-hot regression over `Bins` support points vmin + i · bin_size in symlog
+/// space (spec: 101 bins on [-10, 10], bin size 0.2).
+/// \tparam Bins number of support points (at least 2)
+template <int Bins>
+class TwoHot {
+  static_assert(Bins >= 2, "bmpc::TwoHot<Bins>: at least two bins are needed");
+
+ public:
+  static constexpr int num_bins = Bins;
+
+  /// A two-hot code: weight 1 - upper_weight at `lower`, upper_weight at `upper`.
+  template <typename S>
+  struct Code {
+    int lower;
+    int upper;  ///< (lower + 1) mod Bins
+    S upper_weight;
+  };
+
+  explicit TwoHot(double vmin = -10.0, double vmax = 10.0) : vmin_(vmin), vmax_(vmax) {
+    if (!(vmin < vmax) || !std::isfinite(vmin) || !std::isfinite(vmax)) {
+      throw ConfigError("TwoHot: the support needs finite vmin < vmax");
+    }
+    for (int i = 0; i < Bins; ++i) {
+      support_double_(i) = vmin_ + i * bin_size();
+      support_float_(i) = static_cast<float>(support_double_(i));
+    }
+  }
+
+  double vmin() const noexcept { return vmin_; }
+  double vmax() const noexcept { return vmax_; }
+  double bin_size() const noexcept { return (vmax_ - vmin_) / (Bins - 1); }
+  /// Support point i, vmin + i · bin_size (in symlog space).
+  template <typename S>
+  S support(int i) const noexcept {
+    return static_cast<S>(vmin_ + i * bin_size());
+  }
+
+  /// s = clamp(symlog(x), vmin, vmax), u = (s - vmin) / bin_size, k = ⌊u⌋, f = u - k.
+  template <typename S>
+  Code<S> encode(S x) const noexcept {
+    const S s = std::clamp(symlog(x), static_cast<S>(vmin_), static_cast<S>(vmax_));
+    const S u = (s - static_cast<S>(vmin_)) / static_cast<S>(bin_size());
+    int k = static_cast<int>(std::floor(u));
+    k = std::clamp(k, 0, Bins - 1);
+    return {k, (k + 1) % Bins, u - static_cast<S>(k)};
+  }
+
+  /// symexp(Σ softmax(logits) · support) for one column of logits.
+  template <typename Col>
+  typename Col::Scalar decode(const Col& logits) const noexcept {
+    using S = typename Col::Scalar;
+    const S m = logits.maxCoeff();
+    // Fixed-size arrays: Eigen vectorises the exponential.
+    const Eigen::Array<S, Bins, 1> e = (logits.array() - m).exp();
+    return symexp((e * support_array<S>()).sum() / e.sum());
+  }
+
+  /// Decodes every column: out(0, j) = decode(logits.col(j)).
+  template <typename Logits, typename Out>
+  void decode_batch(const Logits& logits, Out&& out) const noexcept {
+    for (Eigen::Index j = 0; j < logits.cols(); ++j) out(0, j) = decode(logits.col(j));
+  }
+
+  /// The support points as an array (float or double).
+  template <typename S>
+  const Eigen::Array<S, Bins, 1>& support_array() const noexcept {
+    static_assert(std::is_same_v<S, float> || std::is_same_v<S, double>,
+                  "bmpc::TwoHot: scalars are float or double");
+    if constexpr (std::is_same_v<S, float>) {
+      return support_float_;
+    } else {
+      return support_double_;
+    }
+  }
+
+  /// ∂decode/∂logits for one column: symexp'(m) · softmax ⊙ (support - m),
+  /// m = Σ softmax · support, symexp'(m) = exp|m|.
+  template <typename Col, typename Grad>
+  void decode_gradient(const Col& logits, Grad&& grad) const noexcept {
+    using S = typename Col::Scalar;
+    const S mx = logits.maxCoeff();
+    S sum = 0;
+    for (int i = 0; i < Bins; ++i) sum += std::exp(logits(i) - mx);
+    S m = 0;
+    for (int i = 0; i < Bins; ++i) {
+      grad(i) = std::exp(logits(i) - mx) / sum;
+      m += grad(i) * support<S>(i);
+    }
+    const S outer = std::exp(std::abs(m));
+    for (int i = 0; i < Bins; ++i) grad(i) = outer * grad(i) * (support<S>(i) - m);
+  }
+
+  /// Soft cross-entropy -Σ two_hot(target) · log_softmax(logits) for one column; when
+  /// `grad` is given, writes ∂loss/∂logits = softmax - two_hot(target) into it.
+  template <typename Col, typename Grad>
+  typename Col::Scalar cross_entropy(const Col& logits, typename Col::Scalar target,
+                                     Grad* grad) const noexcept {
+    using S = typename Col::Scalar;
+    const Code<S> code = encode(target);
+    const S m = logits.maxCoeff();
+    S sum = 0;
+    for (int i = 0; i < Bins; ++i) sum += std::exp(logits(i) - m);
+    const S log_sum = m + std::log(sum);
+    const S lower_w = S(1) - code.upper_weight;
+    const S loss = -(lower_w * (logits(code.lower) - log_sum) +
+                     code.upper_weight * (logits(code.upper) - log_sum));
+    if (grad != nullptr) {
+      for (int i = 0; i < Bins; ++i) (*grad)(i) = std::exp(logits(i) - log_sum);
+      (*grad)(code.lower) -= lower_w;
+      (*grad)(code.upper) -= code.upper_weight;
+    }
+    return loss;
+  }
+
+  template <typename Col>
+  typename Col::Scalar cross_entropy(const Col& logits, typename Col::Scalar target) const noexcept {
+    return cross_entropy(logits, target, static_cast<Eigen::Matrix<typename Col::Scalar, Bins, 1>*>(nullptr));
+  }
+
+ private:
+  double vmin_;
+  double vmax_;
+  Eigen::Array<double, Bins, 1> support_double_;
+  Eigen::Array<float, Bins, 1> support_float_;
+};
+
+}  // namespace bmpc
