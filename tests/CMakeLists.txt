@@ -25,7 +25,7 @@ bmpc_add_test(nn_tests
   nn/mlp_test.cpp
   nn/optim_test.cpp)
 find_package(nlohmann_json 3 REQUIRED)
-bmpc_add_test(model_tests model/golden_test.cpp)
+bmpc_add_test(model_tests model/golden_test.cpp model/world_model_test.cpp)
 target_link_libraries(model_tests PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(model_tests PRIVATE
   BMPC_GOLDEN_FILE="${CMAKE_CURRENT_SOURCE_DIR}/data/bmpc_tiny.json")
