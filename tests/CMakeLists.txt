@@ -17,7 +17,11 @@ function(bmpc_add_test name)
   catch_discover_tests(${name} TEST_PREFIX "${name}: ")
 endfunction()
 
-bmpc_add_test(math_tests math/random_test.cpp)
+bmpc_add_test(math_tests
+  math/gaussian_test.cpp
+  math/random_test.cpp
+  math/running_scale_test.cpp
+  math/two_hot_test.cpp)
 bmpc_add_test(nn_tests
   nn/gradient_test.cpp
   nn/init_test.cpp

@@ -13,16 +13,16 @@
 
 namespace bmpc {
 
-/// symlog(x) = sign(x) · log(1 + |x|).
+/// symlog(x) = sign(x) · log(1 + |x|) (log1p keeps small |x| exact).
 template <typename S>
 S symlog(S x) noexcept {
-  return std::copysign(std::log(S(1) + std::abs(x)), x);
+  return std::copysign(std::log1p(std::abs(x)), x);
 }
 
 /// symexp(y) = sign(y) · (exp|y| - 1), the inverse of symlog.
 template <typename S>
 S symexp(S y) noexcept {
-  return std::copysign(std::exp(std::abs(y)) - S(1), y);
+  return std::copysign(std::expm1(std::abs(y)), y);
 }
 
 /// \brief Two-hot regression over `Bins` support points vmin + i · bin_size in symlog
