@@ -79,3 +79,10 @@ add_test(NAME "package: install and find_package"
     -DCXX=${CMAKE_CXX_COMPILER}
     -DGENERATOR=${CMAKE_GENERATOR}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run.cmake)
+
+bmpc_add_test(planning_tests planning/mppi_test.cpp)
+target_link_libraries(planning_tests PRIVATE Threads::Threads)
+
+# Its own executable: it replaces the global allocation functions to count them.
+bmpc_add_test(allocation_tests planning/no_allocation_test.cpp)
+target_link_libraries(allocation_tests PRIVATE Threads::Threads)

@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/init.hpp"
@@ -131,9 +132,9 @@ class Activation {
   template <typename S>
   void init(S* /*params*/, Rng& /*rng*/, bool /*is_last*/, const InitOptions& /*options*/) const {}
 
-  template <typename S>
-  void forward(const S* /*params*/, ConstBatchRef<S, Width> x, BatchRef<S, Width> y) const
-      noexcept {
+  template <typename S, typename Unused = std::nullptr_t>
+  void forward(const S* /*params*/, ConstBatchRef<S, Width> x, BatchRef<S, Width> y,
+               Unused /*gemm*/ = nullptr) const noexcept {
     y = x;
     Act::forward(y);
   }

@@ -5,6 +5,7 @@
 
 #include <Eigen/Core>
 #include <cmath>
+#include <cstddef>
 
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/init.hpp"
@@ -85,9 +86,9 @@ class LayerNorm {
     }
   }
 
-  template <typename S>
-  void forward(const S* params, ConstBatchRef<S, Width> x, BatchRef<S, Width> y) const
-      noexcept {
+  template <typename S, typename Unused = std::nullptr_t>
+  void forward(const S* params, ConstBatchRef<S, Width> x, BatchRef<S, Width> y,
+               Unused /*gemm*/ = nullptr) const noexcept {
     y = x;
     normalize<S>(params, y, nullptr);
   }

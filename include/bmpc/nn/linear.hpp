@@ -5,6 +5,7 @@
 #include <Eigen/Core>
 
 #include "bmpc/math/random.hpp"
+#include "bmpc/nn/gemm.hpp"
 #include "bmpc/nn/init.hpp"
 #include "bmpc/nn/tensor.hpp"
 
@@ -49,10 +50,16 @@ class Linear {
     init_linear(params, params + weight_count, In, Out, rng, is_last, options);
   }
 
+  /// y = W x + b; with a reserved `gemm`, allocates nothing.
   template <typename S>
-  void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y) const noexcept {
-    y.noalias() = weight(params) * x;
-    y.colwise() += bias(params);
+  void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
+               Gemm<S>* gemm = nullptr) const noexcept {
+    y.colwise() = bias(params);
+    if (gemm != nullptr) {
+      gemm->multiply_add(weight(params), x, y);
+    } else {
+      y.noalias() += weight(params) * x;
+    }
   }
 
   template <typename S>

@@ -13,6 +13,7 @@
 
 #include "bmpc/detail/macros.hpp"
 #include "bmpc/math/random.hpp"
+#include "bmpc/nn/gemm.hpp"
 #include "bmpc/nn/init.hpp"
 #include "bmpc/nn/tensor.hpp"
 
@@ -77,6 +78,13 @@ class Mlp {
   }();
   static constexpr Index param_count = (Index{0} + ... + Layers::param_count);
 
+  /// The widest input or output of any layer: sizes the product buffers.
+  static constexpr int max_width = [] {
+    int w = 0;
+    for (int x : widths) w = x > w ? x : w;
+    return w;
+  }();
+
   /// The widest hidden activation (0 for a single layer): sizes the inference scratch.
   static constexpr int max_hidden_width = [] {
     int w = 0;
@@ -92,6 +100,7 @@ class Mlp {
   /// Scratch for the inference forward, sized once for at most `capacity` samples.
   struct Workspace {
     Arena<S> ping, pong;
+    Gemm<S> gemm;  ///< packing buffers for the largest product of this network
     Index capacity = 0;
   };
 
@@ -140,6 +149,7 @@ class Mlp {
     ws.capacity = capacity;
     ws.ping.resize(Index{max_hidden_width} * capacity);
     ws.pong.resize(Index{max_hidden_width} * capacity);
+    ws.gemm.reserve(max_width, capacity, max_width);
     return ws;
   }
 
@@ -199,12 +209,12 @@ class Mlp {
   void forward_from(const S* params, const X& x, BatchRef<S, out_dim>& y,
                     Workspace& ws) const noexcept {
     if constexpr (I + 1 == num_layers) {
-      std::get<I>(layers_).template forward<S>(params + offsets[I], x, y);
+      std::get<I>(layers_).template forward<S>(params + offsets[I], x, y, &ws.gemm);
     } else {
       constexpr int width = widths[I + 1];
       S* buffer = (I % 2 == 0 ? ws.ping : ws.pong).data();
       Eigen::Map<Batch<S, width>> out(buffer, width, x.cols());
-      std::get<I>(layers_).template forward<S>(params + offsets[I], x, out);
+      std::get<I>(layers_).template forward<S>(params + offsets[I], x, out, &ws.gemm);
       forward_from<I + 1>(params, out, y, ws);
     }
   }

@@ -68,8 +68,9 @@ class NormedLinear {
   }
 
   template <typename S>
-  void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y) const noexcept {
-    linear_.forward(params, x, y);
+  void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
+               Gemm<S>* gemm = nullptr) const noexcept {
+    linear_.forward(params, x, y, gemm);
     norm_.template normalize<S>(params + ln_offset, y, nullptr);
     Act::forward(y);
   }

@@ -1,0 +1,370 @@
+#pragma once
+/// \file
+/// \brief MPPI planning with a policy prior (spec §2), for one observation (acting, with
+/// a warm start) or a batch of observations (reanalysis), multi-threaded over samples
+/// and free of heap allocation after construction.
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <numeric>
+#include <vector>
+
+#include "bmpc/detail/macros.hpp"
+#include "bmpc/error.hpp"
+#include "bmpc/math/random.hpp"
+#include "bmpc/nn/tensor.hpp"
+#include "bmpc/planning/config.hpp"
+#include "bmpc/planning/model_concept.hpp"
+#include "bmpc/planning/thread_pool.hpp"
+
+namespace bmpc {
+
+/// Gumbel-max sampling: the index i of max(log wᵢ + gᵢ), gᵢ = -log(-log uᵢ), which is
+/// drawn with probability wᵢ / Σ w. Weights must be ≥ 0 with a positive sum.
+template <typename S>
+int gumbel_argmax(const S* weights, int n, Rng& rng) noexcept {
+  int best = 0;
+  double best_score = -std::numeric_limits<double>::infinity();
+  for (int i = 0; i < n; ++i) {
+    const double g = -std::log(-std::log(rng.uniform_open0() * (1.0 - 0x1.0p-53)));
+    const double score = std::log(static_cast<double>(weights[i])) + g;
+    if (score > best_score) {
+      best_score = score;
+      best = i;
+    }
+  }
+  return best;
+}
+
+/// \brief MPPI with a policy prior over a PlanningModel.
+///
+/// Construction allocates everything for up to `max_observations` observations per
+/// plan; plan() and plan_batch() then allocate nothing. The acting warm start (the
+/// previous plan's mean, shifted by one step) is kept between plan() calls and never
+/// touched by plan_batch(). For a given seed and thread count results are bit-for-bit
+/// reproducible.
+/// \tparam M the model planned through (WorldModel, or a hand-written one)
+template <PlanningModel M>
+class Mppi {
+ public:
+  using S = typename M::Scalar;
+  using Index = nn::Index;
+  static constexpr int obs_dim = M::obs_dim;
+  static constexpr int action_dim = M::action_dim;
+  static constexpr int latent_dim = M::latent_dim;
+  using Action = Eigen::Matrix<S, action_dim, 1>;
+  template <int Rows>
+  using Batch = nn::Batch<S, Rows>;
+
+  /// The result of an acting plan.
+  struct Plan {
+    Action action;  ///< to apply: a* in eval mode, else clamp(a* + σ₀ ε, -1, 1)
+    Action mean;    ///< a*: first action of the elite drawn with probability w
+    Action std;     ///< σ₀: the first step's σ, in [min_std, max_std]
+    S value = 0;    ///< G*: that elite's estimated return
+  };
+
+  Mppi(const M& model, const MppiConfig& config, Index max_observations = 1,
+       std::uint64_t seed = 0)
+      : config_((config.validate(), config)),
+        max_obs_(max_observations),
+        horizon_(config.horizon),
+        samples_(config.num_samples),
+        pi_trajs_(config.num_pi_trajs),
+        elites_(config.num_elites),
+        iterations_(config.iterations_for(action_dim)),
+        pool_(config.threads),
+        rng_(seed) {
+    if (max_observations < 1) throw ConfigError("Mppi: max_observations must be at least 1");
+    const Index cols = max_obs_ * samples_;
+    const Index pi_cols = max_obs_ * pi_trajs_;
+    const int threads = config.threads;
+    const Index per_thread = (std::max(cols, pi_cols) + threads - 1) / threads + 1;
+    workers_.reserve(static_cast<std::size_t>(threads));
+    for (int k = 0; k < threads; ++k) {
+      Rng stream = rng_;
+      for (int j = 0; j <= k; ++j) stream.jump();
+      workers_.push_back(Worker{model.make_workspace(per_thread), stream,
+                                Batch<action_dim>(action_dim, per_thread)});
+    }
+    z0_.resize(latent_dim, max_obs_);
+    z_.resize(latent_dim, cols);
+    z_next_.resize(latent_dim, cols);
+    pi_z_.resize(latent_dim, std::max<Index>(pi_cols, 1));
+    pi_z_next_.resize(latent_dim, std::max<Index>(pi_cols, 1));
+    actions_.assign(static_cast<std::size_t>(horizon_), Batch<action_dim>(action_dim, cols));
+    pi_actions_.assign(static_cast<std::size_t>(horizon_),
+                       Batch<action_dim>(action_dim, std::max<Index>(pi_cols, 1)));
+    returns_.resize(1, cols);
+    step_reward_.resize(1, cols);
+    terminal_.resize(1, cols);
+    mean_.resize(action_dim, horizon_ * max_obs_);
+    std_.resize(action_dim, horizon_ * max_obs_);
+    elite_index_.resize(static_cast<std::size_t>(cols));
+    elite_weight_.resize(static_cast<std::size_t>(max_obs_ * elites_));
+    out_mean_.resize(action_dim, max_obs_);
+    out_std_.resize(action_dim, max_obs_);
+    out_value_.resize(1, max_obs_);
+    warm_mean_ = Batch<action_dim>::Zero(action_dim, horizon_);
+  }
+
+  const MppiConfig& config() const noexcept { return config_; }
+  int iterations() const noexcept { return iterations_; }
+  int threads() const noexcept { return pool_.size(); }
+
+  /// Plans for one observation (obs_dim × 1) and returns the action to apply.
+  /// `first_step`: no warm start (first step of an episode). `eval_mode`: a = a*.
+  const Plan& plan(const M& model, nn::ConstBatchRef<S, obs_dim> obs, bool first_step,
+                   bool eval_mode) noexcept {
+    BMPC_ASSERT(obs.cols() == 1, "Mppi::plan: one observation");
+    const bool warm = !first_step && has_warm_start_;
+    plan_impl(model, obs, config_.log_std, warm);
+    for (int i = 0; i < action_dim; ++i) {
+      result_.mean(i) = out_mean_(i, 0);
+      result_.std(i) = out_std_(i, 0);
+      const S noise = eval_mode ? S(0) : static_cast<S>(rng_.normal());
+      result_.action(i) = std::clamp(out_mean_(i, 0) + out_std_(i, 0) * noise, S(-1), S(1));
+    }
+    result_.value = out_value_(0, 0);
+    warm_mean_ = mean_.leftCols(horizon_);
+    has_warm_start_ = true;
+    return result_;
+  }
+
+  /// Plans for n ≤ max_observations observations at once (reanalysis: no warm start,
+  /// exploration bounds on the policy prior); writes each plan's (a*, σ₀, G*). The
+  /// acting warm start is left as it was.
+  void plan_batch(const M& model, nn::ConstBatchRef<S, obs_dim> obs, nn::BatchRef<S, action_dim> mean,
+                  nn::BatchRef<S, action_dim> std, nn::BatchRef<S, 1> value) noexcept {
+    const Index n = obs.cols();
+    BMPC_ASSERT(n >= 1 && n <= max_obs_, "Mppi::plan_batch: 1 to max_observations observations");
+    BMPC_ASSERT(mean.cols() == n && std.cols() == n && value.cols() == n,
+                "Mppi::plan_batch: output sizes differ from the number of observations");
+    plan_impl(model, obs, config_.explore_log_std, false);
+    mean = out_mean_.leftCols(n);
+    std = out_std_.leftCols(n);
+    value = out_value_.leftCols(n);
+  }
+
+  /// Forgets the warm start (the next plan() starts from mean 0).
+  void reset() noexcept {
+    warm_mean_.setZero();
+    has_warm_start_ = false;
+  }
+
+  /// Seeds the warm start with a mean sequence (action_dim × horizon), e.g. from
+  /// another controller; the next plan() that is not a first step shifts it by one.
+  void set_warm_start(const Batch<action_dim>& mean) {
+    check_size("Mppi::set_warm_start columns", horizon_, mean.cols());
+    warm_mean_ = mean;
+    has_warm_start_ = true;
+  }
+
+  /// The mean kept for the next warm start (action_dim × horizon).
+  const Batch<action_dim>& warm_start() const noexcept { return warm_mean_; }
+  bool has_warm_start() const noexcept { return has_warm_start_; }
+
+  // Inspection of the last plan (tests, diagnostics).
+  /// Candidate actions at step t: action_dim × (observations · num_samples), observation o
+  /// in columns o · num_samples …, its policy trajectories first.
+  const Batch<action_dim>& candidates(int t) const noexcept { return actions_[static_cast<std::size_t>(t)]; }
+  /// Estimated return of every candidate of the last iteration.
+  const Batch<1>& returns() const noexcept { return returns_; }
+  /// Final μ and σ of observation o (action_dim × horizon).
+  auto final_mean(Index o) const noexcept { return mean_.middleCols(o * horizon_, horizon_); }
+  auto final_std(Index o) const noexcept { return std_.middleCols(o * horizon_, horizon_); }
+  /// Elite sample indices (within the observation's samples) and their normalised weights.
+  const int* elite_indices(Index o) const noexcept { return elite_index_.data() + o * samples_; }
+  const S* elite_weights(Index o) const noexcept { return elite_weight_.data() + o * elites_; }
+
+ private:
+  struct Worker {
+    typename M::Workspace ws;
+    Rng rng;
+    Batch<action_dim> eps;
+  };
+
+  // [begin, end) of worker k's share of `total` columns.
+  std::pair<Index, Index> share(int k, Index total) const noexcept {
+    const Index t = pool_.size();
+    return {total * k / t, total * (k + 1) / t};
+  }
+
+  void plan_impl(const M& model, nn::ConstBatchRef<S, obs_dim> obs, const LogStdBounds& bounds,
+                 bool warm) noexcept {
+    const Index n = obs.cols();
+    const Index cols = n * samples_;
+    const Index pi_cols = n * pi_trajs_;
+    const Index h = horizon_;
+
+    // 1. Encode, and 3. initialise μ (warm start: shifted previous mean) and σ.
+    {
+      auto encode = [&](int k) {
+        const auto [b, e] = share(k, n);
+        if (e > b) model.encode(obs.middleCols(b, e - b), z0_.middleCols(b, e - b), workers_[k].ws);
+      };
+      pool_.run(encode);
+    }
+    mean_.leftCols(h * n).setZero();
+    std_.leftCols(h * n).setConstant(static_cast<S>(config_.max_std));
+    if (warm) {
+      mean_.leftCols(h - 1) = warm_mean_.rightCols(h - 1);
+    }
+
+    // 2. Policy trajectories, fixed in the first num_pi_trajs slots of each observation.
+    if (pi_cols > 0) {
+      auto rollout = [&](int k) {
+        const auto [b, e] = share(k, pi_cols);
+        const Index len = e - b;
+        if (len <= 0) return;
+        Worker& w = workers_[k];
+        for (Index c = b; c < e; ++c) pi_z_.col(c) = z0_.col(c / pi_trajs_);
+        Batch<latent_dim>* src = &pi_z_;
+        Batch<latent_dim>* dst = &pi_z_next_;
+        for (Index t = 0; t < h; ++t) {
+          auto eps = w.eps.leftCols(len);
+          w.rng.fill_normal(eps.data(), eps.size());
+          auto a = pi_actions_[static_cast<std::size_t>(t)].middleCols(b, len);
+          model.policy(src->middleCols(b, len), eps, bounds, a, w.ws);
+          for (Index c = b; c < e; ++c) {
+            actions_[static_cast<std::size_t>(t)].col((c / pi_trajs_) * samples_ + c % pi_trajs_) =
+                pi_actions_[static_cast<std::size_t>(t)].col(c);
+          }
+          if (t + 1 < h) {
+            model.next(src->middleCols(b, len), a, dst->middleCols(b, len), w.ws);
+            std::swap(src, dst);
+          }
+        }
+      };
+      pool_.run(rollout);
+    }
+
+    // 4. Iterations: sample, estimate returns, select elites, refit μ and σ.
+    for (int iteration = 0; iteration < iterations_; ++iteration) {
+      auto evaluate = [&](int k) { evaluate_share(model, k, cols); };
+      pool_.run(evaluate);
+      auto refit = [&](int k) {
+        const auto [b, e] = share(k, n);
+        for (Index o = b; o < e; ++o) refit_observation(o);
+      };
+      pool_.run(refit);
+    }
+
+    // 5. Output: one elite drawn with probability w.
+    for (Index o = 0; o < n; ++o) {
+      const int pick = gumbel_argmax(elite_weight_.data() + o * elites_, elites_, rng_);
+      const Index column = o * samples_ + elite_index_[static_cast<std::size_t>(o * samples_ + pick)];
+      out_mean_.col(o) = actions_[0].col(column);
+      out_std_.col(o) = std_.col(o * h);
+      out_value_(0, o) = returns_(0, column);
+    }
+  }
+
+  // Samples the non-policy candidates of worker k's columns and estimates their returns
+  // G = Σ_{t<H} γ^t r̂(z_t, a_t) + γ^H · V(z_H).
+  void evaluate_share(const M& model, int k, Index cols) noexcept {
+    const auto [b, e] = share(k, cols);
+    const Index len = e - b;
+    if (len <= 0) return;
+    Worker& w = workers_[k];
+    const S lo = S(-1), hi = S(1);
+    for (Index t = 0; t < horizon_; ++t) {
+      auto eps = w.eps.leftCols(len);
+      w.rng.fill_normal(eps.data(), eps.size());
+      auto& a = actions_[static_cast<std::size_t>(t)];
+      for (Index c = b; c < e; ++c) {
+        const Index o = c / samples_;
+        if (c % samples_ < pi_trajs_) continue;
+        a.col(c) = (mean_.col(o * horizon_ + t) + std_.col(o * horizon_ + t).cwiseProduct(eps.col(c - b)))
+                       .cwiseMax(lo)
+                       .cwiseMin(hi);
+      }
+    }
+    for (Index c = b; c < e; ++c) z_.col(c) = z0_.col(c / samples_);
+    auto g = returns_.middleCols(b, len);
+    auto r = step_reward_.middleCols(b, len);
+    g.setZero();
+    Batch<latent_dim>* src = &z_;
+    Batch<latent_dim>* dst = &z_next_;
+    double discount = 1.0;
+    for (Index t = 0; t < horizon_; ++t) {
+      const auto a = actions_[static_cast<std::size_t>(t)].middleCols(b, len);
+      model.reward(src->middleCols(b, len), a, r, w.ws);
+      g += static_cast<S>(discount) * r;
+      model.next(src->middleCols(b, len), a, dst->middleCols(b, len), w.ws);
+      std::swap(src, dst);
+      discount *= config_.discount;
+    }
+    auto v = terminal_.middleCols(b, len);
+    model.value(src->middleCols(b, len), v, w.ws, w.rng);
+    g += static_cast<S>(discount) * v;
+    // torch.nan_to_num: NaN → 0, ±inf → ± the largest finite value.
+    constexpr S big = std::numeric_limits<S>::max();
+    for (Index j = 0; j < len; ++j) {
+      S& x = g(0, j);
+      if (std::isnan(x)) x = S(0);
+      else if (x > big) x = big;
+      else if (x < -big) x = -big;
+    }
+  }
+
+  // Top num_elites returns of observation o, their weights, and the new μ and σ.
+  void refit_observation(Index o) noexcept {
+    int* index = elite_index_.data() + o * samples_;
+    std::iota(index, index + samples_, 0);
+    const S* g = returns_.data() + o * samples_;
+    std::nth_element(index, index + (elites_ - 1), index + samples_,
+                     [g](int a, int b) { return g[a] > g[b] || (g[a] == g[b] && a < b); });
+    S best = g[index[0]];
+    for (int i = 1; i < elites_; ++i) best = std::max(best, g[index[i]]);
+    S* weight = elite_weight_.data() + o * elites_;
+    S sum = 0;
+    for (int i = 0; i < elites_; ++i) {
+      weight[i] = std::exp(static_cast<S>(config_.temperature) * (g[index[i]] - best));
+      sum += weight[i];
+    }
+    for (int i = 0; i < elites_; ++i) weight[i] /= sum;
+    S total = 0;
+    for (int i = 0; i < elites_; ++i) total += weight[i];
+    const S denominator = total + S(1e-9);
+    const S min_std = static_cast<S>(config_.min_std), max_std = static_cast<S>(config_.max_std);
+    for (Index t = 0; t < horizon_; ++t) {
+      const auto& a = actions_[static_cast<std::size_t>(t)];
+      Action mu = Action::Zero();
+      for (int i = 0; i < elites_; ++i) mu += weight[i] * a.col(o * samples_ + index[i]);
+      mu /= denominator;
+      Action var = Action::Zero();
+      for (int i = 0; i < elites_; ++i) {
+        var += weight[i] * (a.col(o * samples_ + index[i]) - mu).cwiseAbs2();
+      }
+      mean_.col(o * horizon_ + t) = mu;
+      std_.col(o * horizon_ + t) = (var / denominator).cwiseSqrt().cwiseMax(min_std).cwiseMin(max_std);
+    }
+  }
+
+  MppiConfig config_;
+  Index max_obs_;
+  Index horizon_, samples_, pi_trajs_;
+  int elites_;
+  int iterations_;
+  ThreadPool pool_;
+  Rng rng_;
+  std::vector<Worker> workers_;
+
+  Batch<latent_dim> z0_, z_, z_next_, pi_z_, pi_z_next_;
+  std::vector<Batch<action_dim>> actions_, pi_actions_;
+  Batch<1> returns_, step_reward_, terminal_;
+  Batch<action_dim> mean_, std_;          // column o · H + t
+  std::vector<int> elite_index_;          // num_samples per observation, elites first
+  std::vector<S> elite_weight_;           // num_elites per observation
+  Batch<action_dim> out_mean_, out_std_;
+  Batch<1> out_value_;
+  Batch<action_dim> warm_mean_;
+  bool has_warm_start_ = false;
+  Plan result_;
+};
+
+}  // namespace bmpc
