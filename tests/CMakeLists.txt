@@ -1,9 +1,12 @@
 find_package(Catch2 2.13 REQUIRED)
 include(Catch)
 
-# Warnings for our own code; Eigen and Catch2 come in as system headers.
+# Warnings for our own code; Eigen and Catch2 come in as system headers. GCC 12 still
+# reports two known false positives from inside Eigen's inlined kernels (a 1-row
+# assignment and the matrix-vector loop); those two are switched off.
 add_library(bmpc_test_options INTERFACE)
-target_compile_options(bmpc_test_options INTERFACE -Wall -Wextra -Wpedantic)
+target_compile_options(bmpc_test_options INTERFACE -Wall -Wextra -Wpedantic
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-stringop-overflow -Wno-aggressive-loop-optimizations>)
 target_link_libraries(bmpc_test_options INTERFACE bmpc::bmpc Catch2::Catch2)
 target_include_directories(bmpc_test_options INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 

@@ -22,6 +22,7 @@ struct MppiConfig {
   double max_std = 2.0;
   double discount = 0.99;    ///< γ of the value estimate
   int threads = 1;           ///< worker threads over samples (1: plan on the caller's thread)
+  int chunk_columns = 256;   ///< samples per model call: keeps activations in cache
   LogStdBounds log_std{-3.0, 1.0};          ///< policy prior of acting plans
   LogStdBounds explore_log_std{-2.0, 1.0};  ///< policy prior of batch (reanalysis) plans
 
@@ -48,6 +49,7 @@ struct MppiConfig {
     if (!(min_std <= max_std) || !std::isfinite(max_std)) fail("min_std must not exceed max_std");
     if (!(discount > 0.0 && discount <= 1.0)) fail("discount must be in (0, 1]");
     if (threads < 1) fail("threads must be at least 1");
+    if (chunk_columns < 1) fail("chunk_columns must be at least 1");
     log_std.validate();
     explore_log_std.validate();
   }

@@ -82,22 +82,17 @@ class Mppi {
     const Index cols = max_obs_ * samples_;
     const Index pi_cols = max_obs_ * pi_trajs_;
     const int threads = config.threads;
-    const Index per_thread = (std::max(cols, pi_cols) + threads - 1) / threads + 1;
+    chunk_ = std::min<Index>(config.chunk_columns, std::max(cols, pi_cols));
     workers_.reserve(static_cast<std::size_t>(threads));
     for (int k = 0; k < threads; ++k) {
       Rng stream = rng_;
       for (int j = 0; j <= k; ++j) stream.jump();
-      workers_.push_back(Worker{model.make_workspace(per_thread), stream,
-                                Batch<action_dim>(action_dim, per_thread)});
+      workers_.push_back(Worker{model.make_workspace(chunk_), stream, Batch<action_dim>(action_dim, chunk_),
+                                Batch<latent_dim>(latent_dim, chunk_), Batch<latent_dim>(latent_dim, chunk_),
+                                Batch<action_dim>(action_dim, chunk_)});
     }
     z0_.resize(latent_dim, max_obs_);
-    z_.resize(latent_dim, cols);
-    z_next_.resize(latent_dim, cols);
-    pi_z_.resize(latent_dim, std::max<Index>(pi_cols, 1));
-    pi_z_next_.resize(latent_dim, std::max<Index>(pi_cols, 1));
     actions_.assign(static_cast<std::size_t>(horizon_), Batch<action_dim>(action_dim, cols));
-    pi_actions_.assign(static_cast<std::size_t>(horizon_),
-                       Batch<action_dim>(action_dim, std::max<Index>(pi_cols, 1)));
     returns_.resize(1, cols);
     step_reward_.resize(1, cols);
     terminal_.resize(1, cols);
@@ -184,7 +179,9 @@ class Mppi {
   struct Worker {
     typename M::Workspace ws;
     Rng rng;
-    Batch<action_dim> eps;
+    Batch<action_dim> eps;      // noise of one chunk
+    Batch<latent_dim> z, z_next;  // latents of one chunk
+    Batch<action_dim> actions;  // policy actions of one chunk
   };
 
   // [begin, end) of worker k's share of `total` columns.
@@ -218,26 +215,7 @@ class Mppi {
     if (pi_cols > 0) {
       auto rollout = [&](int k) {
         const auto [b, e] = share(k, pi_cols);
-        const Index len = e - b;
-        if (len <= 0) return;
-        Worker& w = workers_[k];
-        for (Index c = b; c < e; ++c) pi_z_.col(c) = z0_.col(c / pi_trajs_);
-        Batch<latent_dim>* src = &pi_z_;
-        Batch<latent_dim>* dst = &pi_z_next_;
-        for (Index t = 0; t < h; ++t) {
-          auto eps = w.eps.leftCols(len);
-          w.rng.fill_normal(eps.data(), eps.size());
-          auto a = pi_actions_[static_cast<std::size_t>(t)].middleCols(b, len);
-          model.policy(src->middleCols(b, len), eps, bounds, a, w.ws);
-          for (Index c = b; c < e; ++c) {
-            actions_[static_cast<std::size_t>(t)].col((c / pi_trajs_) * samples_ + c % pi_trajs_) =
-                pi_actions_[static_cast<std::size_t>(t)].col(c);
-          }
-          if (t + 1 < h) {
-            model.next(src->middleCols(b, len), a, dst->middleCols(b, len), w.ws);
-            std::swap(src, dst);
-          }
-        }
+        for (Index cb = b; cb < e; cb += chunk_) rollout_chunk(model, workers_[k], cb, std::min(e, cb + chunk_), bounds);
       };
       pool_.run(rollout);
     }
@@ -263,16 +241,38 @@ class Mppi {
     }
   }
 
+  // Policy-prior rollout of policy columns [b, e) (column c: observation c / P, slot c % P).
+  void rollout_chunk(const M& model, Worker& w, Index b, Index e, const LogStdBounds& bounds) noexcept {
+    const Index len = e - b;
+    Batch<latent_dim>* z = &w.z;  // ping-pong between the worker's two latent buffers
+    Batch<latent_dim>* z_next = &w.z_next;
+    auto a = w.actions.leftCols(len);
+    auto eps = w.eps.leftCols(len);
+    for (Index c = b; c < e; ++c) z->col(c - b) = z0_.col(c / pi_trajs_);
+    for (Index t = 0; t < horizon_; ++t) {
+      w.rng.fill_normal(eps.data(), eps.size());
+      model.policy(z->leftCols(len), eps, bounds, a, w.ws);
+      auto& slot = actions_[static_cast<std::size_t>(t)];
+      for (Index c = b; c < e; ++c) slot.col((c / pi_trajs_) * samples_ + c % pi_trajs_) = a.col(c - b);
+      if (t + 1 < horizon_) {
+        model.next(z->leftCols(len), a, z_next->leftCols(len), w.ws);
+        std::swap(z, z_next);
+      }
+    }
+  }
+
   // Samples the non-policy candidates of worker k's columns and estimates their returns
-  // G = Σ_{t<H} γ^t r̂(z_t, a_t) + γ^H · V(z_H).
+  // G = Σ_{t<H} γ^t r̂(z_t, a_t) + γ^H · V(z_H), chunk by chunk.
   void evaluate_share(const M& model, int k, Index cols) noexcept {
     const auto [b, e] = share(k, cols);
+    for (Index cb = b; cb < e; cb += chunk_) evaluate_chunk(model, workers_[k], cb, std::min(e, cb + chunk_));
+  }
+
+  void evaluate_chunk(const M& model, Worker& w, Index b, Index e) noexcept {
     const Index len = e - b;
-    if (len <= 0) return;
-    Worker& w = workers_[k];
     const S lo = S(-1), hi = S(1);
+    auto eps = w.eps.leftCols(len);
     for (Index t = 0; t < horizon_; ++t) {
-      auto eps = w.eps.leftCols(len);
       w.rng.fill_normal(eps.data(), eps.size());
       auto& a = actions_[static_cast<std::size_t>(t)];
       for (Index c = b; c < e; ++c) {
@@ -283,23 +283,23 @@ class Mppi {
                        .cwiseMin(hi);
       }
     }
-    for (Index c = b; c < e; ++c) z_.col(c) = z0_.col(c / samples_);
+    Batch<latent_dim>* z = &w.z;
+    Batch<latent_dim>* z_next = &w.z_next;
+    for (Index c = b; c < e; ++c) z->col(c - b) = z0_.col(c / samples_);
     auto g = returns_.middleCols(b, len);
     auto r = step_reward_.middleCols(b, len);
     g.setZero();
-    Batch<latent_dim>* src = &z_;
-    Batch<latent_dim>* dst = &z_next_;
     double discount = 1.0;
     for (Index t = 0; t < horizon_; ++t) {
       const auto a = actions_[static_cast<std::size_t>(t)].middleCols(b, len);
-      model.reward(src->middleCols(b, len), a, r, w.ws);
+      model.reward(z->leftCols(len), a, r, w.ws);
       g += static_cast<S>(discount) * r;
-      model.next(src->middleCols(b, len), a, dst->middleCols(b, len), w.ws);
-      std::swap(src, dst);
+      model.next(z->leftCols(len), a, z_next->leftCols(len), w.ws);
+      std::swap(z, z_next);
       discount *= config_.discount;
     }
     auto v = terminal_.middleCols(b, len);
-    model.value(src->middleCols(b, len), v, w.ws, w.rng);
+    model.value(z->leftCols(len), v, w.ws, w.rng);
     g += static_cast<S>(discount) * v;
     // torch.nan_to_num: NaN → 0, ±inf → ± the largest finite value.
     constexpr S big = std::numeric_limits<S>::max();
@@ -354,8 +354,9 @@ class Mppi {
   Rng rng_;
   std::vector<Worker> workers_;
 
-  Batch<latent_dim> z0_, z_, z_next_, pi_z_, pi_z_next_;
-  std::vector<Batch<action_dim>> actions_, pi_actions_;
+  Index chunk_ = 0;
+  Batch<latent_dim> z0_;
+  std::vector<Batch<action_dim>> actions_;
   Batch<1> returns_, step_reward_, terminal_;
   Batch<action_dim> mean_, std_;          // column o · H + t
   std::vector<int> elite_index_;          // num_samples per observation, elites first

@@ -1,0 +1,161 @@
+// The hot paths of BMPC at the spec defaults: one acting plan (1M and small presets,
+// obs 24 / action 6), one reanalysis plan of 60 observations, one full update at batch
+// 256, and one network-policy forward for a single observation; planning with 1 and 2
+// threads. GFLOP/s counts the matrix products of the networks (2 · in · out per sample
+// and layer forward, 3× for forward + backward); `of_ceiling` divides it by plain Eigen
+// products of the same kind on as many threads, measured once at the start of the run.
+//
+//   bmpc_bench_agent --benchmark_counters_tabular=true
+
+#include <benchmark/benchmark.h>
+
+#include <bmpc/bmpc.hpp>
+#include <bmpc/planning/mppi.hpp>
+#include <chrono>
+#include <map>
+
+namespace {
+
+using namespace bmpc;
+using nn::Index;
+
+template <typename Net>
+double flops(Index columns) {
+  double f = 0;
+  for (std::size_t i = 0; i < Net::num_layers; ++i) f += 2.0 * Net::widths[i] * Net::widths[i + 1];
+  return f * static_cast<double>(columns);
+}
+
+// Plain float GEMM (384 × 384) · (384 × 512 per thread), one slice per thread.
+double ceiling_gflops(int threads) {
+  static std::map<int, double> cache;
+  if (auto it = cache.find(threads); it != cache.end()) return it->second;
+  const Index n = 512;
+  std::vector<Eigen::MatrixXf> w(threads, Eigen::MatrixXf::Random(384, 384));
+  std::vector<Eigen::MatrixXf> x(threads, Eigen::MatrixXf::Random(384, n));
+  std::vector<Eigen::MatrixXf> y(threads, Eigen::MatrixXf::Zero(384, n));
+  ThreadPool pool(threads);
+  auto work = [&](int k) { y[k].noalias() = w[k] * x[k]; };
+  for (int i = 0; i < 20; ++i) pool.run(work);
+  int reps = 0;
+  const auto start = std::chrono::steady_clock::now();
+  double seconds = 0;
+  while (seconds < 1.0) {
+    pool.run(work);
+    ++reps;
+    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  }
+  const double g = 2.0 * 384 * 384 * n * threads * reps / seconds / 1e9;
+  cache[threads] = g;
+  return g;
+}
+
+void report(benchmark::State& state, double flops_per_iteration, int threads) {
+  state.counters["GFLOP/s"] =
+      benchmark::Counter(flops_per_iteration / 1e9, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["ceiling"] = ceiling_gflops(threads);
+  state.counters["threads"] = threads;
+}
+
+template <typename Model>
+double plan_flops(const MppiConfig& c, Index observations) {
+  using M = Model;
+  const double per_sample = c.horizon * (flops<typename M::Dynamics>(1) + flops<typename M::Reward>(1)) +
+                            2 * flops<typename M::Value>(1);
+  const double per_iteration = c.num_samples * per_sample;
+  const double prior = c.num_pi_trajs * c.horizon * (flops<typename M::Policy>(1) + flops<typename M::Dynamics>(1));
+  return observations * (c.iterations_for(M::action_dim) * per_iteration + prior + flops<typename M::Encoder>(1));
+}
+
+template <Dims D>
+void BM_plan_acting(benchmark::State& state) {
+  using Model = WorldModel<D>;
+  const int threads = static_cast<int>(state.range(0));
+  Model model(ModelConfig{}, 1);
+  MppiConfig config;
+  config.threads = threads;
+  Mppi<Model> planner(model, config, 1, 2);
+  nn::Batch<float, D.obs> obs = nn::Batch<float, D.obs>::Random(D.obs, 1);
+  bool first = true;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(planner.plan(model, obs, first, false).action.data());
+    first = false;
+  }
+  report(state, plan_flops<Model>(config, 1), threads);
+}
+
+template <Dims D>
+void BM_plan_reanalysis(benchmark::State& state) {
+  using Model = WorldModel<D>;
+  const int threads = static_cast<int>(state.range(0));
+  constexpr Index n = 60;
+  Model model(ModelConfig{}, 1);
+  MppiConfig config;
+  config.threads = threads;
+  Mppi<Model> planner(model, config, n, 2);
+  nn::Batch<float, D.obs> obs = nn::Batch<float, D.obs>::Random(D.obs, n);
+  nn::Batch<float, D.action> mean(D.action, n), std(D.action, n);
+  nn::Batch<float, 1> value(1, n);
+  for (auto _ : state) {
+    planner.plan_batch(model, obs, mean, std, value);
+    benchmark::DoNotOptimize(mean.data());
+  }
+  report(state, plan_flops<Model>(config, n), threads);
+}
+
+template <Dims D>
+void BM_update(benchmark::State& state) {
+  using Model = WorldModel<D>;
+  using M = Model;
+  Model model(ModelConfig{}, 1);
+  const int h = 3;
+  const Index b = 256, n = h * b;
+  TrainingBatch<D, float> batch;
+  batch.resize(h, b);
+  batch.obs.setRandom();
+  batch.action.setRandom();
+  batch.reward.setRandom();
+  batch.expert_mean.setRandom();
+  batch.expert_std.setConstant(0.5f);
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(model.update(batch).model.total);
+  }
+  // TD target (inference), model forward + backward, policy forward + backward.
+  const double td = flops<typename M::Encoder>((h + 1) * b) + flops<typename M::Policy>(n) +
+                    flops<typename M::Reward>(n) + flops<typename M::Dynamics>(n) +
+                    2 * flops<typename M::Value>(n);
+  const double model_step = 3 * (flops<typename M::Encoder>(b) + flops<typename M::Dynamics>(n) +
+                                 flops<typename M::Reward>(n) + 2 * flops<typename M::Value>(n));
+  const double policy_step = 3 * flops<typename M::Policy>(n);
+  report(state, td + model_step + policy_step, 1);
+}
+
+template <Dims D>
+void BM_policy_forward(benchmark::State& state) {
+  using Model = WorldModel<D>;
+  Model model(ModelConfig{}, 1);
+  auto ws = model.make_workspace(1);
+  nn::Batch<float, D.obs> obs = nn::Batch<float, D.obs>::Random(D.obs, 1);
+  nn::Batch<float, D.latent> z(D.latent, 1);
+  nn::Batch<float, D.action> action(D.action, 1);
+  for (auto _ : state) {
+    model.encode(obs, z, ws);
+    model.policy_mean(z, action, ws);
+    benchmark::DoNotOptimize(action.data());
+  }
+  report(state, flops<typename Model::Encoder>(1) + flops<typename Model::Policy>(1), 1);
+}
+
+constexpr Dims k1M = Preset1M<24, 6>;
+constexpr Dims kSmall = PresetSmall<24, 6>;
+
+BENCHMARK_TEMPLATE(BM_plan_acting, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_plan_acting, kSmall)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_plan_reanalysis, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_plan_reanalysis, kSmall)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_update, k1M)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_update, kSmall)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_policy_forward, k1M)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_policy_forward, kSmall)->Unit(benchmark::kMicrosecond);
+
+}  // namespace

@@ -1,0 +1,223 @@
+#pragma once
+/// \file
+/// \brief The replay buffer (spec §5, §6): whole episodes in a preallocated ring of
+/// records, episode-aware sampling of H + 1-step windows, and write-back of
+/// reanalysed expert distributions by record index.
+
+#include <Eigen/Core>
+#include <cmath>
+#include <cstdint>
+#include <deque>
+#include <limits>
+#include <string>
+
+#include "bmpc/error.hpp"
+#include "bmpc/math/random.hpp"
+#include "bmpc/model/world_model.hpp"
+#include "bmpc/nn/tensor.hpp"
+
+namespace bmpc {
+
+/// \brief One finished episode of T steps as T + 1 records: record 0 holds the reset
+/// observation (action, reward and expert NaN); record i > 0 holds the observation
+/// after step i, the action taken and reward received at step i, and the plan's
+/// (mean a*, std σ₀, value G*) computed at the previous observation (NaN for random
+/// actions).
+template <int ObsDim, int ActionDim>
+struct Episode {
+  nn::Batch<float, ObsDim> obs;
+  nn::Batch<float, ActionDim> action, expert_mean, expert_std;
+  nn::Batch<float, 1> reward, expert_value;
+
+  nn::Index records() const noexcept { return obs.cols(); }
+
+  /// Starts the episode with its reset observation.
+  void begin(const Eigen::Matrix<float, ObsDim, 1>& first) {
+    resize(1);
+    obs.col(0) = first;
+    mark_missing(0);
+  }
+
+  /// Appends the record of one step.
+  void append(const Eigen::Matrix<float, ObsDim, 1>& next_obs, const Eigen::Matrix<float, ActionDim, 1>& a,
+              float r, const Eigen::Matrix<float, ActionDim, 1>& mean,
+              const Eigen::Matrix<float, ActionDim, 1>& std, float value) {
+    const nn::Index i = records();
+    if (i == 0) throw Error("Episode::append: call begin() first");
+    resize(i + 1);
+    obs.col(i) = next_obs;
+    action.col(i) = a;
+    reward(0, i) = r;
+    expert_mean.col(i) = mean;
+    expert_std.col(i) = std;
+    expert_value(0, i) = value;
+  }
+
+  void clear() { resize(0); }
+
+ private:
+  void resize(nn::Index n) {
+    obs.conservativeResize(ObsDim, n);
+    action.conservativeResize(ActionDim, n);
+    expert_mean.conservativeResize(ActionDim, n);
+    expert_std.conservativeResize(ActionDim, n);
+    reward.conservativeResize(1, n);
+    expert_value.conservativeResize(1, n);
+  }
+  void mark_missing(nn::Index i) {
+    constexpr float nan = std::numeric_limits<float>::quiet_NaN();
+    action.col(i).setConstant(nan);
+    expert_mean.col(i).setConstant(nan);
+    expert_std.col(i).setConstant(nan);
+    reward(0, i) = nan;
+    expert_value(0, i) = nan;
+  }
+};
+
+/// \brief A ring of `capacity` records holding whole episodes, oldest evicted first.
+template <int ObsDim, int ActionDim>
+class ReplayBuffer {
+ public:
+  using Index = nn::Index;
+
+  /// Where an episode lives: its first record's ring position and its record count.
+  struct Span {
+    Index start;
+    Index length;
+    std::uint64_t id;  ///< 0, 1, 2, … in the order episodes were added
+  };
+
+  explicit ReplayBuffer(Index capacity) : capacity_(capacity) {
+    if (capacity < 2) throw ConfigError("ReplayBuffer: capacity must be at least 2 records");
+    obs_.resize(ObsDim, capacity);
+    action_.resize(ActionDim, capacity);
+    mean_.resize(ActionDim, capacity);
+    std_.resize(ActionDim, capacity);
+    reward_.resize(1, capacity);
+    value_.resize(1, capacity);
+  }
+
+  Index capacity() const noexcept { return capacity_; }
+  /// Records held.
+  Index size() const noexcept { return used_; }
+  Index num_episodes() const noexcept { return static_cast<Index>(episodes_.size()); }
+  const std::deque<Span>& episodes() const noexcept { return episodes_; }
+  std::uint64_t episodes_added() const noexcept { return next_id_; }
+
+  /// Stores a finished episode, evicting the oldest whole episodes it would overwrite.
+  void add(const Episode<ObsDim, ActionDim>& episode) {
+    const Index n = episode.records();
+    if (n < 2) throw SizeError("ReplayBuffer::add: an episode needs at least one step");
+    if (n > capacity_) {
+      throw SizeError("ReplayBuffer::add: an episode of " + std::to_string(n) +
+                      " records does not fit a buffer of " + std::to_string(capacity_));
+    }
+    while (used_ + n > capacity_) {
+      used_ -= episodes_.front().length;
+      episodes_.pop_front();
+    }
+    for (Index i = 0; i < n; ++i) {
+      const Index r = (head_ + i) % capacity_;
+      obs_.col(r) = episode.obs.col(i);
+      action_.col(r) = episode.action.col(i);
+      mean_.col(r) = episode.expert_mean.col(i);
+      std_.col(r) = episode.expert_std.col(i);
+      reward_(0, r) = episode.reward(0, i);
+      value_(0, r) = episode.expert_value(0, i);
+    }
+    episodes_.push_back(Span{head_, n, next_id_++});
+    head_ = (head_ + n) % capacity_;
+    used_ += n;
+  }
+
+  /// Samples `batch.size` windows of H + 1 consecutive records, each inside one episode
+  /// (an episode drawn uniformly, then a uniform start): o_t from record t, a_t, r_t and
+  /// the expert (μᴱ, σᴱ)_t from record t + 1; missing experts read as N(0, 1). Writes
+  /// the ring position of every record used to `records` ((H + 1) × size).
+  template <Dims D>
+  void sample(int horizon, Index size, Rng& rng, TrainingBatch<D, float>& batch,
+              Eigen::Matrix<Index, Eigen::Dynamic, Eigen::Dynamic>& records) const {
+    static_assert(D.obs == ObsDim && D.action == ActionDim,
+                  "bmpc::ReplayBuffer::sample: the batch's Dims differ from the buffer's sizes");
+    const Index window = horizon + 1;
+    bool any = false;
+    for (const Span& s : episodes_) any = any || s.length >= window;
+    if (!any) throw Error("ReplayBuffer::sample: no stored episode is long enough for the horizon");
+    batch.resize(horizon, size);
+    records.resize(window, size);
+    for (Index b = 0; b < size; ++b) {
+      const Span* span = nullptr;
+      do {
+        span = &episodes_[static_cast<std::size_t>(rng.below(episodes_.size()))];
+      } while (span->length < window);
+      const Index offset = static_cast<Index>(rng.below(static_cast<std::uint64_t>(span->length - window + 1)));
+      for (Index t = 0; t < window; ++t) records(t, b) = (span->start + offset + t) % capacity_;
+      for (Index t = 0; t <= horizon; ++t) batch.obs.col(t * size + b) = obs_.col(records(t, b));
+      for (Index t = 0; t < horizon; ++t) {
+        const Index r = records(t + 1, b);
+        const Index j = t * size + b;
+        batch.action.col(j) = action_.col(r);
+        batch.reward(0, j) = reward_(0, r);
+        for (int i = 0; i < ActionDim; ++i) {
+          const float m = mean_(i, r), s = std_(i, r);
+          const bool missing = std::isnan(m) || std::isnan(s);
+          batch.expert_mean(i, j) = missing ? 0.0f : m;
+          batch.expert_std(i, j) = missing ? 1.0f : s;
+        }
+      }
+    }
+  }
+
+  /// Replaces the expert stored at ring position `record` (reanalysis write-back).
+  void write_expert(Index record, const Eigen::Ref<const Eigen::Matrix<float, ActionDim, 1>>& mean,
+                    const Eigen::Ref<const Eigen::Matrix<float, ActionDim, 1>>& std, float value) {
+    if (record < 0 || record >= capacity_) throw SizeError("ReplayBuffer::write_expert: record out of range");
+    mean_.col(record) = mean;
+    std_.col(record) = std;
+    value_(0, record) = value;
+  }
+
+  // Read access to one record (tests, checkpoints).
+  auto observation(Index r) const { return obs_.col(r); }
+  auto action(Index r) const { return action_.col(r); }
+  float reward(Index r) const { return reward_(0, r); }
+  auto expert_mean(Index r) const { return mean_.col(r); }
+  auto expert_std(Index r) const { return std_.col(r); }
+  float expert_value(Index r) const { return value_(0, r); }
+
+  /// Visits the storage for serialisation: f(name, float* data, count).
+  template <typename F>
+  void for_each_block(F&& f) {
+    f("obs", obs_.data(), obs_.size());
+    f("action", action_.data(), action_.size());
+    f("expert_mean", mean_.data(), mean_.size());
+    f("expert_std", std_.data(), std_.size());
+    f("reward", reward_.data(), reward_.size());
+    f("expert_value", value_.data(), value_.size());
+  }
+  /// The ring's bookkeeping, for checkpoints.
+  struct State {
+    Index head = 0, used = 0;
+    std::uint64_t next_id = 0;
+    std::deque<Span> episodes;
+  };
+  State state() const { return State{head_, used_, next_id_, episodes_}; }
+  void set_state(const State& s) {
+    head_ = s.head;
+    used_ = s.used;
+    next_id_ = s.next_id;
+    episodes_ = s.episodes;
+  }
+
+ private:
+  Index capacity_;
+  Index head_ = 0;  // next ring position to write
+  Index used_ = 0;  // records held by stored episodes
+  std::uint64_t next_id_ = 0;
+  std::deque<Span> episodes_;
+  nn::Batch<float, ObsDim> obs_;
+  nn::Batch<float, ActionDim> action_, mean_, std_;
+  nn::Batch<float, 1> reward_, value_;
+};
+
+}  // namespace bmpc

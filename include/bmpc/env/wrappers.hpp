@@ -1,0 +1,80 @@
+#pragma once
+/// \file
+/// \brief Environment wrappers: action repeat (rewards summed) and a time limit.
+
+#include <cstdint>
+#include <utility>
+
+#include "bmpc/env/environment.hpp"
+#include "bmpc/error.hpp"
+
+namespace bmpc {
+
+/// \brief Repeats every action `repeat` times, summing the rewards; stops early when the
+/// inner episode ends.
+template <Environment E>
+class ActionRepeat {
+ public:
+  static constexpr int obs_dim = E::obs_dim;
+  static constexpr int action_dim = E::action_dim;
+
+  explicit ActionRepeat(E env, int repeat = 2) : env_(std::move(env)), repeat_(repeat) {
+    if (repeat < 1) throw ConfigError("ActionRepeat: repeat must be at least 1");
+  }
+
+  Observation<obs_dim> reset(std::uint64_t seed) { return env_.reset(seed); }
+
+  StepResult<obs_dim> step(const ActionVector<action_dim>& action) {
+    StepResult<obs_dim> out;
+    double total = 0.0;
+    for (int i = 0; i < repeat_; ++i) {
+      out = env_.step(action);
+      total += out.reward;
+      if (out.terminated || out.truncated) break;
+    }
+    out.reward = total;
+    return out;
+  }
+
+  E& inner() noexcept { return env_; }
+  const E& inner() const noexcept { return env_; }
+  int repeat() const noexcept { return repeat_; }
+
+ private:
+  E env_;
+  int repeat_;
+};
+
+/// \brief Ends (truncates) an episode after `max_steps` steps.
+template <Environment E>
+class TimeLimit {
+ public:
+  static constexpr int obs_dim = E::obs_dim;
+  static constexpr int action_dim = E::action_dim;
+
+  TimeLimit(E env, int max_steps) : env_(std::move(env)), max_steps_(max_steps) {
+    if (max_steps < 1) throw ConfigError("TimeLimit: max_steps must be at least 1");
+  }
+
+  Observation<obs_dim> reset(std::uint64_t seed) {
+    steps_ = 0;
+    return env_.reset(seed);
+  }
+
+  StepResult<obs_dim> step(const ActionVector<action_dim>& action) {
+    StepResult<obs_dim> out = env_.step(action);
+    if (++steps_ >= max_steps_ && !out.terminated) out.truncated = true;
+    return out;
+  }
+
+  int max_steps() const noexcept { return max_steps_; }
+  int steps() const noexcept { return steps_; }
+  E& inner() noexcept { return env_; }
+
+ private:
+  E env_;
+  int max_steps_;
+  int steps_ = 0;
+};
+
+}  // namespace bmpc
