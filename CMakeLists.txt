@@ -53,6 +53,13 @@ if(BMPC_INSTALL)
     DESTINATION ${bmpc_cmake_dir})
 endif()
 
+# Programs built here (tests, examples, benchmarks): GCC 12 reports known false
+# positives from inside Eigen's inlined kernels (a 1-row assignment and the
+# matrix-vector loop); those two warnings are switched off.
+add_library(bmpc_build_options INTERFACE)
+target_compile_options(bmpc_build_options INTERFACE
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-stringop-overflow -Wno-aggressive-loop-optimizations>)
+
 if(BMPC_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

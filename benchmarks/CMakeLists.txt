@@ -1,7 +1,7 @@
 find_package(benchmark REQUIRED)
 
 add_library(bmpc_benchmark_options INTERFACE)
-target_link_libraries(bmpc_benchmark_options INTERFACE bmpc::bmpc benchmark::benchmark_main)
+target_link_libraries(bmpc_benchmark_options INTERFACE bmpc::bmpc bmpc_build_options benchmark::benchmark_main)
 if(BMPC_BENCHMARK_NATIVE)
   target_compile_options(bmpc_benchmark_options INTERFACE -O3 -march=native)
 endif()

@@ -1,7 +1,15 @@
 # Every example is also registered as a test (with a short run), so examples cannot rot.
 add_executable(bmpc_fit_function fit_function/main.cpp)
-target_link_libraries(bmpc_fit_function PRIVATE bmpc::bmpc)
+target_link_libraries(bmpc_fit_function PRIVATE bmpc::bmpc bmpc_build_options)
 if(BMPC_BUILD_TESTS)
   add_test(NAME "example: fit_function" COMMAND bmpc_fit_function --steps 300)
   set_tests_properties("example: fit_function" PROPERTIES PASS_REGULAR_EXPRESSION "final test loss")
+endif()
+
+find_package(Threads REQUIRED)
+add_executable(bmpc_point_mass point_mass/main.cpp)
+target_link_libraries(bmpc_point_mass PRIVATE bmpc::bmpc bmpc_build_options Threads::Threads)
+if(BMPC_BUILD_TESTS)
+  add_test(NAME "example: point_mass" COMMAND bmpc_point_mass --steps 600 --threads 1 --out ${CMAKE_CURRENT_BINARY_DIR}/point_mass_test)
+  set_tests_properties("example: point_mass" PROPERTIES PASS_REGULAR_EXPRESSION "final evaluation")
 endif()

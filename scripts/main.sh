@@ -4,6 +4,6 @@ source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 
 bmpc_require_packages
 bmpc_build -DBMPC_BUILD_TESTS=OFF -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF \
-  -- bmpc_fit_function
-echo "== fitting a network with the bmpc building blocks"
-"$BMPC_BUILD_DIR/examples/bmpc_fit_function" "$@"
+  -- bmpc_point_mass
+echo "== training a BMPC agent on the point-mass task"
+"$BMPC_BUILD_DIR/examples/bmpc_point_mass" --out "$BMPC_ROOT/out/point_mass" "$@"

@@ -1,13 +1,10 @@
 find_package(Catch2 2.13 REQUIRED)
 include(Catch)
 
-# Warnings for our own code; Eigen and Catch2 come in as system headers. GCC 12 still
-# reports two known false positives from inside Eigen's inlined kernels (a 1-row
-# assignment and the matrix-vector loop); those two are switched off.
+# Warnings for our own code; Eigen and Catch2 come in as system headers.
 add_library(bmpc_test_options INTERFACE)
-target_compile_options(bmpc_test_options INTERFACE -Wall -Wextra -Wpedantic
-  $<$<CXX_COMPILER_ID:GNU>:-Wno-stringop-overflow -Wno-aggressive-loop-optimizations>)
-target_link_libraries(bmpc_test_options INTERFACE bmpc::bmpc Catch2::Catch2)
+target_compile_options(bmpc_test_options INTERFACE -Wall -Wextra -Wpedantic)
+target_link_libraries(bmpc_test_options INTERFACE bmpc::bmpc bmpc_build_options Catch2::Catch2)
 target_include_directories(bmpc_test_options INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 
 add_library(bmpc_test_main OBJECT support/catch_main.cpp)
@@ -72,6 +69,10 @@ bmpc_add_compile_test(mlp_widths_must_chain mlp_widths.cpp
   "consecutive layers do not chain: a layer's out_dim must equal the next layer's in_dim")
 bmpc_add_compile_test(simnorm_width_must_divide simnorm_width.cpp
   "the layer width must be a multiple of the SimNorm group size")
+bmpc_add_compile_test(agent_sizes_must_match agent_env_sizes.cpp
+  "the environment's obs_dim differs from Dims::obs")
+bmpc_add_compile_test(agent_needs_an_environment agent_not_environment.cpp
+  "the environment type needs `StepResult<obs_dim> step(const ActionVector<action_dim>&)`")
 
 # The installed package works for a consumer that uses find_package(bmpc).
 add_test(NAME "package: install and find_package"
@@ -89,3 +90,9 @@ target_link_libraries(planning_tests PRIVATE Threads::Threads)
 # Its own executable: it replaces the global allocation functions to count them.
 bmpc_add_test(allocation_tests planning/no_allocation_test.cpp)
 target_link_libraries(allocation_tests PRIVATE Threads::Threads)
+
+bmpc_add_test(env_tests env/environment_test.cpp buffer/replay_buffer_test.cpp)
+bmpc_add_test(agent_tests agent/agent_test.cpp)
+target_link_libraries(agent_tests PRIVATE Threads::Threads)
+bmpc_add_test(end_to_end_tests agent/end_to_end_test.cpp)
+target_link_libraries(end_to_end_tests PRIVATE Threads::Threads)

@@ -2,8 +2,13 @@
 /// \file
 /// \brief The whole public API of bmpc.
 
+#include "bmpc/agent.hpp"
+#include "bmpc/buffer/replay_buffer.hpp"
+#include "bmpc/env.hpp"
 #include "bmpc/error.hpp"
+#include "bmpc/io/checkpoint.hpp"
 #include "bmpc/math.hpp"
 #include "bmpc/model.hpp"
 #include "bmpc/nn.hpp"
+#include "bmpc/planning/mppi.hpp"
 #include "bmpc/version.hpp"

@@ -158,6 +158,19 @@ class Mppi {
     has_warm_start_ = true;
   }
 
+  /// Every generator state (the planner's, then one per thread), for checkpoints.
+  std::vector<Rng::State> rng_states() const {
+    std::vector<Rng::State> out{rng_.state()};
+    for (const auto& w : workers_) out.push_back(w.rng.state());
+    return out;
+  }
+  void set_rng_states(const std::vector<Rng::State>& states) {
+    check_size("Mppi::set_rng_states: states", static_cast<long>(workers_.size()) + 1,
+               static_cast<long>(states.size()));
+    rng_.set_state(states[0]);
+    for (std::size_t k = 0; k < workers_.size(); ++k) workers_[k].rng.set_state(states[k + 1]);
+  }
+
   /// The mean kept for the next warm start (action_dim × horizon).
   const Batch<action_dim>& warm_start() const noexcept { return warm_mean_; }
   bool has_warm_start() const noexcept { return has_warm_start_; }

@@ -1,0 +1,197 @@
+#pragma once
+/// \file
+/// \brief `Agent<Env, Dims>`: the world model, the planner and the replay buffer, with
+/// acting (planner, network policy or random), the update with lazy reanalyze, and the
+/// episode bookkeeping (spec §2–§6).
+
+#include <Eigen/Core>
+#include <cmath>
+#include <cstdint>
+#include <string>
+
+#include "bmpc/agent/config.hpp"
+#include "bmpc/buffer/replay_buffer.hpp"
+#include "bmpc/env/environment.hpp"
+#include "bmpc/error.hpp"
+#include "bmpc/math/random.hpp"
+#include "bmpc/model/dims.hpp"
+#include "bmpc/model/world_model.hpp"
+#include "bmpc/planning/mppi.hpp"
+
+namespace bmpc {
+
+/// Who chooses the action.
+enum class ActingPolicy {
+  planner,  ///< MPPI with the policy prior (the MPC policy)
+  network,  ///< the network policy alone
+  random,   ///< uniform in [-1, 1] (the seed phase)
+};
+
+/// \brief A BMPC agent for environment type `Env`, with sizes `D`.
+/// \tparam Env an Environment whose obs_dim and action_dim equal D.obs and D.action
+/// \tparam D   the sizes, e.g. Preset1M<Env::obs_dim, Env::action_dim>
+template <typename Env, Dims D>
+class Agent {
+  static_assert(check_environment<Env>());
+  static_assert(!HasObservationSize<Env> || Env::obs_dim == D.obs,
+                "bmpc::Agent: the environment's obs_dim differs from Dims::obs");
+  static_assert(!HasActionSize<Env> || Env::action_dim == D.action,
+                "bmpc::Agent: the environment's action_dim differs from Dims::action");
+
+ public:
+  using Model = WorldModel<D, float>;
+  using Planner = Mppi<Model>;
+  using Buffer = ReplayBuffer<D.obs, D.action>;
+  using Obs = Observation<D.obs>;
+  using Action = ActionVector<D.action>;
+  using Index = nn::Index;
+  static constexpr Dims dims = D;
+
+  /// What act() chose and, for planner actions, the plan's expert distribution.
+  struct Decision {
+    Action action;
+    Action mean;       ///< a* (NaN unless planned)
+    Action std;        ///< σ₀ (NaN unless planned)
+    float value = 0;   ///< G* (NaN unless planned)
+  };
+
+  /// Builds an agent for a run of `total_steps` (sizes the buffer; see AgentConfig).
+  Agent(const AgentConfig& config, long total_steps)
+      : config_(config.resolved(total_steps)),
+        model_(config_.model, config_.seed),
+        planner_(model_, config_.planner,
+                 std::max<Index>(1, Index{config_.reanalyze_batch_size} * config_.reanalyze_horizon),
+                 config_.seed + 1),
+        buffer_(config_.buffer_capacity),
+        rng_(config_.seed + 2),
+        act_ws_(model_.make_workspace(1)) {}
+
+  Agent(const Agent&) = delete;
+  Agent& operator=(const Agent&) = delete;
+
+  const AgentConfig& config() const noexcept { return config_; }
+  Model& model() noexcept { return model_; }
+  const Model& model() const noexcept { return model_; }
+  Planner& planner() noexcept { return planner_; }
+  Buffer& buffer() noexcept { return buffer_; }
+  Rng& rng() noexcept { return rng_; }
+  /// Non-pretraining updates so far (the reanalysis clock).
+  long updates() const noexcept { return updates_; }
+  /// All updates so far, pretraining included.
+  long total_updates() const noexcept { return total_updates_; }
+  long reanalyses() const noexcept { return reanalyses_; }
+  long skipped_updates() const noexcept { return skipped_; }
+  void set_counters(long updates, long total, long reanalyses, long skipped) noexcept {
+    updates_ = updates;
+    total_updates_ = total;
+    reanalyses_ = reanalyses;
+    skipped_ = skipped;
+  }
+
+  /// Chooses an action for `obs`. `first_step`: the episode's first step (no warm
+  /// start). `eval_mode`: no exploration noise (planner: a = a*; network: a = tanh μ).
+  /// Throws NumericError for a non-finite observation. Allocates nothing.
+  const Decision& act(const Obs& obs, bool first_step, bool eval_mode,
+                      ActingPolicy policy = ActingPolicy::planner) {
+    if (!obs.allFinite()) throw NumericError("Agent::act: the observation is not finite");
+    constexpr float nan = std::numeric_limits<float>::quiet_NaN();
+    decision_.mean.setConstant(nan);
+    decision_.std.setConstant(nan);
+    decision_.value = nan;
+    switch (policy) {
+      case ActingPolicy::planner: {
+        const auto& plan = planner_.plan(model_, obs, first_step, eval_mode);
+        decision_.action = plan.action;
+        decision_.mean = plan.mean;
+        decision_.std = plan.std;
+        decision_.value = plan.value;
+        break;
+      }
+      case ActingPolicy::network: {
+        model_.encode(obs, act_z_, act_ws_);
+        if (eval_mode) {
+          model_.policy_mean(act_z_, act_a_, act_ws_);
+        } else {
+          rng_.fill_normal(act_eps_.data(), D.action);
+          model_.policy(act_z_, act_eps_, config_.model.log_std, act_a_, act_ws_);
+        }
+        decision_.action = act_a_;
+        break;
+      }
+      case ActingPolicy::random:
+        for (int i = 0; i < D.action; ++i) decision_.action(i) = static_cast<float>(2.0 * rng_.uniform() - 1.0);
+        break;
+    }
+    return decision_;
+  }
+
+  /// Stores a finished episode in the replay buffer.
+  void add_episode(const Episode<D.obs, D.action>& episode) { buffer_.add(episode); }
+
+  /// One update on a sampled batch (spec §3–§5). `pretrain`: no policy step and no
+  /// reanalysis, and the reanalysis clock does not advance.
+  UpdateInfo<float> update(bool pretrain = false) {
+    const int h = config_.model.horizon;
+    buffer_.sample(h, config_.batch_size, rng_, batch_, records_);
+    if (!pretrain) {
+      ++updates_;
+      if (config_.reanalyze_batch_size > 0 && updates_ % config_.reanalyze_interval == 0) reanalyze();
+    }
+    ++total_updates_;
+    const UpdateInfo<float> info = model_.update(batch_, pretrain);
+    if (info.skipped) ++skipped_;
+    return info;
+  }
+
+  /// The last sampled batch and its ring positions ((H + 1) × batch).
+  const TrainingBatch<D, float>& last_batch() const noexcept { return batch_; }
+  const Eigen::Matrix<Index, Eigen::Dynamic, Eigen::Dynamic>& last_records() const noexcept { return records_; }
+
+ private:
+  // Re-plans o_0..o_{Hr-1} of the first sequences with the current model (batch plan:
+  // no warm start, exploration bounds), writes each (a*, σ₀, G*) to the record of
+  // o_{t+1}, and replaces those experts in the current batch.
+  void reanalyze() {
+    const Index r = config_.reanalyze_batch_size;
+    const Index hr = config_.reanalyze_horizon;
+    const Index b = batch_.size;
+    const Index n = r * hr;
+    reanalysis_obs_.resize(D.obs, n);
+    for (Index t = 0; t < hr; ++t) {
+      for (Index s = 0; s < r; ++s) reanalysis_obs_.col(t * r + s) = batch_.obs.col(t * b + s);
+    }
+    reanalysis_mean_.resize(D.action, n);
+    reanalysis_std_.resize(D.action, n);
+    reanalysis_value_.resize(1, n);
+    planner_.plan_batch(model_, reanalysis_obs_, reanalysis_mean_, reanalysis_std_, reanalysis_value_);
+    for (Index t = 0; t < hr; ++t) {
+      for (Index s = 0; s < r; ++s) {
+        const Index c = t * r + s;
+        buffer_.write_expert(records_(t + 1, s), reanalysis_mean_.col(c), reanalysis_std_.col(c),
+                             reanalysis_value_(0, c));
+        batch_.expert_mean.col(t * b + s) = reanalysis_mean_.col(c);
+        batch_.expert_std.col(t * b + s) = reanalysis_std_.col(c);
+      }
+    }
+    ++reanalyses_;
+  }
+
+  AgentConfig config_;
+  Model model_;
+  Planner planner_;
+  Buffer buffer_;
+  Rng rng_;
+  typename Model::Workspace act_ws_;
+  nn::Batch<float, D.latent> act_z_ = nn::Batch<float, D.latent>(D.latent, 1);
+  nn::Batch<float, D.action> act_a_ = nn::Batch<float, D.action>(D.action, 1);
+  nn::Batch<float, D.action> act_eps_ = nn::Batch<float, D.action>(D.action, 1);
+  Decision decision_;
+  TrainingBatch<D, float> batch_;
+  Eigen::Matrix<Index, Eigen::Dynamic, Eigen::Dynamic> records_;
+  nn::Batch<float, D.obs> reanalysis_obs_;
+  nn::Batch<float, D.action> reanalysis_mean_, reanalysis_std_;
+  nn::Batch<float, 1> reanalysis_value_;
+  long updates_ = 0, total_updates_ = 0, reanalyses_ = 0, skipped_ = 0;
+};
+
+}  // namespace bmpc

@@ -1,0 +1,324 @@
+#pragma once
+/// \file
+/// \brief The online training loop (spec §6), generic over the environment: seed phase,
+/// pretraining, one update per step, periodic evaluation of the MPC and the network
+/// policy, metrics in CSV, a progress line, checkpoints and resume.
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "bmpc/agent/agent.hpp"
+#include "bmpc/agent/checkpoint.hpp"
+#include "bmpc/env/environment.hpp"
+#include "bmpc/error.hpp"
+
+namespace bmpc {
+
+struct TrainerConfig {
+  long total_steps = 100'000;    ///< environment (agent) steps
+  long eval_every = 50'000;      ///< steps between evaluations (also at step 0)
+  int eval_episodes = 10;
+  bool eval_network_policy = true;  ///< also evaluate the network policy alone
+  std::filesystem::path output_dir;  ///< metrics.csv and checkpoint.bin; empty: none
+  long checkpoint_every = 0;     ///< steps between checkpoints (at episode ends); 0: at the end only
+  bool checkpoint_buffer = true; ///< include the replay buffer (needed to resume)
+  long stop_at = -1;             ///< stop at the first episode end at or after this step
+  std::uint64_t env_seed = 0;    ///< training episode e resets with env_seed + e
+  std::FILE* progress = stdout;  ///< nullptr: quiet
+  bool progress_is_terminal = false;  ///< rewrite one line (\r) instead of printing lines
+  double progress_interval = 10.0;    ///< seconds between lines when not a terminal
+
+  void validate() const {
+    if (total_steps < 1) throw ConfigError("TrainerConfig: total_steps must be at least 1");
+    if (eval_every < 1) throw ConfigError("TrainerConfig: eval_every must be at least 1");
+    if (eval_episodes < 0) throw ConfigError("TrainerConfig: eval_episodes must be >= 0");
+    if (checkpoint_every < 0) throw ConfigError("TrainerConfig: checkpoint_every must be >= 0");
+  }
+};
+
+/// Mean and standard deviation of evaluation returns.
+struct EvalResult {
+  double mean = 0;
+  double std = 0;
+  int episodes = 0;
+};
+
+/// \brief Trains an Agent online on an environment.
+template <typename Env, Dims D>
+class Trainer {
+ public:
+  using AgentType = Agent<Env, D>;
+
+  /// `train_env` and `eval_env` may be the same object.
+  Trainer(AgentType& agent, Env& train_env, Env& eval_env, const TrainerConfig& config)
+      : agent_(agent), env_(train_env), eval_env_(eval_env), config_((config.validate(), config)) {}
+
+  const RunState& state() const noexcept { return state_; }
+  const std::vector<double>& train_returns() const noexcept { return train_returns_; }
+  const EvalResult& last_eval(ActingPolicy p) const noexcept {
+    return p == ActingPolicy::network ? last_policy_eval_ : last_mpc_eval_;
+  }
+  std::filesystem::path checkpoint_path() const { return config_.output_dir / "checkpoint.bin"; }
+  std::filesystem::path metrics_path() const { return config_.output_dir / "metrics.csv"; }
+
+  /// Continues from a checkpoint written by an earlier run.
+  void resume(const std::filesystem::path& checkpoint) { state_ = load_checkpoint(agent_, checkpoint); }
+
+  /// Runs until total_steps (or stop_at), whole episodes at a time.
+  void run() {
+    open_metrics();
+    start_ = Clock::now();
+    start_step_ = state_.step;
+    const long seed_steps = agent_.config().seed_steps;
+    while (state_.step < config_.total_steps && !(config_.stop_at >= 0 && state_.step >= config_.stop_at)) {
+      if (state_.step >= state_.next_eval) evaluate_all();
+      run_episode(seed_steps);
+      if (config_.checkpoint_every > 0 && !config_.output_dir.empty() &&
+          state_.step / config_.checkpoint_every != last_checkpoint_ / config_.checkpoint_every) {
+        save();
+      }
+    }
+    if (state_.step >= config_.total_steps) evaluate_all();
+    if (!config_.output_dir.empty()) save();
+    print_progress(true);
+    if (config_.progress != nullptr && config_.progress_is_terminal) std::fputc('\n', config_.progress);
+  }
+
+  /// Mean return of eval_episodes evaluation episodes (no exploration, not stored).
+  EvalResult evaluate(ActingPolicy policy) {
+    std::vector<double> returns;
+    for (int e = 0; e < config_.eval_episodes; ++e) {
+      const std::uint64_t seed = 1'000'000'007ull + static_cast<std::uint64_t>(state_.evaluations) * 1000 + e;
+      auto obs = eval_env_.reset(seed);
+      double total = 0;
+      bool first = true;
+      for (long t = 0;; ++t) {
+        const auto& d = agent_.act(obs, first, true, policy);
+        const auto res = eval_env_.step(d.action);
+        check_step(res, state_.step, "evaluation");
+        total += res.reward;
+        obs = res.observation;
+        first = false;
+        if (res.terminated || res.truncated) break;
+      }
+      returns.push_back(total);
+    }
+    return summarize(returns);
+  }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+
+  struct EpisodeStats {
+    double consistency = 0, reward = 0, value = 0, model = 0, model_norm = 0, policy = 0, policy_norm = 0,
+           policy_std = 0, kl = 0, plan_seconds = 0;
+    long updates = 0, policy_updates = 0, plans = 0;
+  };
+
+  static EvalResult summarize(const std::vector<double>& r) {
+    EvalResult out;
+    out.episodes = static_cast<int>(r.size());
+    if (r.empty()) return out;
+    for (double x : r) out.mean += x;
+    out.mean /= static_cast<double>(r.size());
+    for (double x : r) out.std += (x - out.mean) * (x - out.mean);
+    out.std = std::sqrt(out.std / static_cast<double>(r.size()));
+    return out;
+  }
+
+  template <typename Result>
+  static void check_step(const Result& res, long step, const char* where) {
+    if (!res.observation.allFinite()) {
+      throw NumericError(std::string("Trainer: the environment returned a non-finite observation at step ") +
+                         std::to_string(step) + " (" + where + ")");
+    }
+    if (!std::isfinite(res.reward)) {
+      throw NumericError(std::string("Trainer: the environment returned a non-finite reward at step ") +
+                         std::to_string(step) + " (" + where + ")");
+    }
+  }
+
+  void run_episode(long seed_steps) {
+    auto obs = env_.reset(config_.env_seed + static_cast<std::uint64_t>(state_.episode));
+    if (!obs.allFinite()) {
+      throw NumericError("Trainer: the environment's reset returned a non-finite observation at step " +
+                         std::to_string(state_.step));
+    }
+    episode_.begin(obs);
+    EpisodeStats stats;
+    double total = 0;
+    bool first = true;
+    for (;;) {
+      const bool random = state_.step <= seed_steps;
+      const auto t0 = Clock::now();
+      const auto& d = agent_.act(obs, first, false, random ? ActingPolicy::random : ActingPolicy::planner);
+      if (!random) {
+        stats.plan_seconds += std::chrono::duration<double>(Clock::now() - t0).count();
+        ++stats.plans;
+      }
+      const auto res = env_.step(d.action);
+      check_step(res, state_.step, "training");
+      episode_.append(res.observation, d.action, static_cast<float>(res.reward), d.mean, d.std, d.value);
+      if (state_.step == seed_steps) {
+        if (agent_.buffer().num_episodes() == 0) {
+          throw Error("Trainer: the seed phase (" + std::to_string(seed_steps) +
+                      " steps) ended before the first episode finished; raise seed_steps");
+        }
+        for (long i = 0; i < seed_steps; ++i) accumulate(stats, agent_.update(true));
+      } else if (state_.step > seed_steps) {
+        accumulate(stats, agent_.update(false));
+      }
+      ++state_.step;
+      total += res.reward;
+      obs = res.observation;
+      first = false;
+      print_progress(false);
+      if (res.terminated || res.truncated) break;
+    }
+    agent_.add_episode(episode_);
+    ++state_.episode;
+    train_returns_.push_back(total);
+    write_train_row(total, stats);
+  }
+
+  static void accumulate(EpisodeStats& s, const UpdateInfo<float>& info) {
+    if (info.skipped) return;
+    ++s.updates;
+    s.consistency += info.model.consistency;
+    s.reward += info.model.reward;
+    s.value += info.model.value;
+    s.model += info.model.total;
+    s.model_norm += info.model_grad_norm;
+    if (info.policy_updated) {
+      ++s.policy_updates;
+      s.policy += info.policy_loss;
+      s.policy_norm += info.policy_grad_norm;
+      s.policy_std += info.policy_std;
+      s.kl += info.kl;
+    }
+  }
+
+  void evaluate_all() {
+    if (config_.eval_episodes > 0) {
+      last_mpc_eval_ = evaluate(ActingPolicy::planner);
+      if (config_.eval_network_policy) last_policy_eval_ = evaluate(ActingPolicy::network);
+      have_eval_ = true;
+      write_eval_row();
+    }
+    ++state_.evaluations;
+    state_.next_eval = (state_.step / config_.eval_every + 1) * config_.eval_every;
+  }
+
+  void save() {
+    std::filesystem::create_directories(config_.output_dir);
+    save_checkpoint(agent_, checkpoint_path(), state_, config_.checkpoint_buffer);
+    last_checkpoint_ = state_.step;
+  }
+
+  // ---- metrics and progress
+
+  static constexpr const char* kHeader =
+      "kind,step,episode,return,eval_mpc_mean,eval_mpc_std,eval_policy_mean,eval_policy_std,"
+      "consistency_loss,reward_loss,value_loss,model_loss,model_grad_norm,policy_loss,policy_grad_norm,"
+      "kl_scale,policy_std,kl,skipped_updates,plan_ms,steps_per_s,wall_s";
+
+  void open_metrics() {
+    if (config_.output_dir.empty() || metrics_.is_open()) return;
+    std::filesystem::create_directories(config_.output_dir);
+    const bool fresh = !std::filesystem::exists(metrics_path()) || state_.step == 0;
+    metrics_.open(metrics_path(), fresh ? std::ios::trunc : std::ios::app);
+    if (!metrics_) throw Error("Trainer: cannot write " + metrics_path().string());
+    if (fresh) metrics_ << kHeader << '\n';
+  }
+
+  double wall() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
+  double rate() const {
+    const double w = wall();
+    return w > 0 ? static_cast<double>(state_.step - start_step_) / w : 0.0;
+  }
+
+  void write_train_row(double total, const EpisodeStats& s) {
+    if (!metrics_.is_open()) return;
+    auto avg = [](double v, long n) { return n > 0 ? std::to_string(v / static_cast<double>(n)) : std::string(); };
+    metrics_ << "train," << state_.step << ',' << state_.episode << ',' << total << ",,,,,"
+             << avg(s.consistency, s.updates) << ',' << avg(s.reward, s.updates) << ','
+             << avg(s.value, s.updates) << ',' << avg(s.model, s.updates) << ','
+             << avg(s.model_norm, s.updates) << ',' << avg(s.policy, s.policy_updates) << ','
+             << avg(s.policy_norm, s.policy_updates) << ',' << agent_.model().scale().value() << ','
+             << avg(s.policy_std, s.policy_updates) << ',' << avg(s.kl, s.policy_updates) << ','
+             << agent_.skipped_updates() << ',' << avg(1000.0 * s.plan_seconds, s.plans) << ',' << rate()
+             << ',' << wall() << '\n';
+    metrics_.flush();
+  }
+
+  void write_eval_row() {
+    if (!metrics_.is_open()) return;
+    metrics_ << "eval," << state_.step << ',' << state_.episode << ",," << last_mpc_eval_.mean << ','
+             << last_mpc_eval_.std << ',';
+    if (config_.eval_network_policy) metrics_ << last_policy_eval_.mean << ',' << last_policy_eval_.std;
+    else metrics_ << ',';
+    metrics_ << ",,,,,,,," << agent_.model().scale().value() << ",,," << agent_.skipped_updates() << ",,"
+             << rate() << ',' << wall() << '\n';
+    metrics_.flush();
+  }
+
+  static std::string duration(double seconds) {
+    if (!std::isfinite(seconds) || seconds < 0) return "?";
+    const long s = static_cast<long>(seconds);
+    char buf[32];
+    if (s >= 3600) std::snprintf(buf, sizeof(buf), "%ldh%02ldm", s / 3600, (s % 3600) / 60);
+    else std::snprintf(buf, sizeof(buf), "%ldm%02lds", s / 60, s % 60);
+    return buf;
+  }
+
+  void print_progress(bool force) {
+    if (config_.progress == nullptr) return;
+    const double now = wall();
+    const double interval = config_.progress_is_terminal ? 0.5 : config_.progress_interval;
+    if (!force && now - last_print_ < interval) return;
+    last_print_ = now;
+    const double r = rate();
+    const double eta = r > 0 ? static_cast<double>(config_.total_steps - state_.step) / r : -1.0;
+    char line[256];
+    int n = std::snprintf(line, sizeof(line), "step %ld/%ld (%.1f%%) | %.1f steps/s | ETA %s | episode %ld",
+                          static_cast<long>(state_.step), config_.total_steps,
+                          100.0 * static_cast<double>(state_.step) / static_cast<double>(config_.total_steps), r,
+                          duration(eta).c_str(), static_cast<long>(state_.episode));
+    if (!train_returns_.empty() && n > 0 && n < static_cast<int>(sizeof(line))) {
+      n += std::snprintf(line + n, sizeof(line) - static_cast<std::size_t>(n), " | train return %.1f",
+                         train_returns_.back());
+    }
+    if (have_eval_ && n > 0 && n < static_cast<int>(sizeof(line))) {
+      n += std::snprintf(line + n, sizeof(line) - static_cast<std::size_t>(n), " | eval mpc %.1f policy %.1f",
+                         last_mpc_eval_.mean, last_policy_eval_.mean);
+    }
+    if (config_.progress_is_terminal) {
+      std::fprintf(config_.progress, "\r%-120s", line);
+    } else {
+      std::fprintf(config_.progress, "%s\n", line);
+    }
+    std::fflush(config_.progress);
+  }
+
+  AgentType& agent_;
+  Env& env_;
+  Env& eval_env_;
+  TrainerConfig config_;
+  RunState state_;
+  Episode<D.obs, D.action> episode_;
+  std::vector<double> train_returns_;
+  EvalResult last_mpc_eval_, last_policy_eval_;
+  bool have_eval_ = false;
+  std::ofstream metrics_;
+  Clock::time_point start_;
+  long start_step_ = 0;
+  long last_checkpoint_ = 0;
+  double last_print_ = -1e9;
+};
+
+}  // namespace bmpc

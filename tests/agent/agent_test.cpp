@@ -1,0 +1,279 @@
+// The agent (acting, lazy reanalyze), checkpoints (format, failure modes, atomic save)
+// and resuming a stopped run exactly.
+
+#include <catch2/catch.hpp>
+
+#include <filesystem>
+#include <fstream>
+
+#include "bmpc/agent.hpp"
+#include "bmpc/env/point_mass.hpp"
+
+using namespace bmpc;
+namespace fs = std::filesystem;
+
+namespace {
+constexpr Dims kDims{.obs = 4, .action = 2, .latent = 16, .mlp = 32, .enc = 16};
+using TestAgent = Agent<PointMass, kDims>;
+
+// Spec defaults, with a lighter planner so that the tests stay fast.
+AgentConfig light_config() {
+  AgentConfig c;
+  c.episode_length = 50;
+  c.seed_steps = 120;
+  c.batch_size = 32;
+  c.planner.num_samples = 64;
+  c.planner.num_elites = 8;
+  c.planner.num_pi_trajs = 4;
+  c.planner.iterations = 2;
+  return c;
+}
+
+void fill(TestAgent& agent, int episodes, std::uint64_t seed = 0) {
+  PointMass env;
+  for (int e = 0; e < episodes; ++e) {
+    Episode<4, 2> ep;
+    ep.begin(env.reset(seed + e));
+    for (;;) {
+      const auto& d = agent.act(ep.obs.col(ep.records() - 1), ep.records() == 1, false, ActingPolicy::random);
+      const auto r = env.step(d.action);
+      ep.append(r.observation, d.action, static_cast<float>(r.reward), d.mean, d.std, d.value);
+      if (r.truncated) break;
+    }
+    agent.add_episode(ep);
+  }
+}
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("bmpc_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+}  // namespace
+
+TEST_CASE("agent defaults follow the spec", "[agent][config]") {
+  const AgentConfig c = AgentConfig{}.resolved(1'000'000);
+  CHECK(c.seed_steps == 2500);
+  CHECK(c.model.discount == Approx(0.99).epsilon(1e-12));
+  CHECK(c.planner.discount == c.model.discount);
+  CHECK(c.batch_size == 256);
+  CHECK(c.reanalyze_interval == 10);
+  CHECK(c.reanalyze_batch_size == 20);
+  CHECK(c.reanalyze_horizon == 3);
+  CHECK(c.buffer_capacity >= 1'000'000);
+  AgentConfig bad;
+  bad.reanalyze_horizon = 4;
+  CHECK_THROWS_AS(bad.resolved(1000), ConfigError);
+  bad = AgentConfig{};
+  bad.planner.num_elites = 1000;
+  CHECK_THROWS_AS(bad.resolved(1000), ConfigError);
+}
+
+TEST_CASE("acting: random, planner and network policy", "[agent]") {
+  TestAgent agent(light_config(), 1000);
+  const Observation<4> obs = PointMass{}.reset(1);
+  const auto random = agent.act(obs, true, false, ActingPolicy::random);
+  CHECK((random.action.array().abs() <= 1.0f).all());
+  CHECK(std::isnan(random.value));
+  const auto planned = agent.act(obs, true, true, ActingPolicy::planner);
+  CHECK(planned.action == planned.mean);  // eval: a = a*
+  CHECK((planned.std.array() >= 0.05f).all());
+  CHECK(std::isfinite(planned.value));
+  const auto pi_a = agent.act(obs, true, true, ActingPolicy::network).action;
+  const auto pi_b = agent.act(obs, true, true, ActingPolicy::network).action;
+  CHECK(pi_a == pi_b);  // deterministic tanh(μ) in eval mode
+  Observation<4> bad = obs;
+  bad(2) = std::numeric_limits<float>::infinity();
+  CHECK_THROWS_AS(agent.act(bad, true, false), NumericError);
+}
+
+TEST_CASE("lazy reanalyze: every 10th non-pretraining update writes the plans back", "[agent]") {
+  AgentConfig config = light_config();
+  config.reanalyze_batch_size = 4;
+  TestAgent agent(config, 2000);
+  fill(agent, 4);
+  for (int i = 0; i < 5; ++i) agent.update(true);  // pretraining does not count
+  CHECK(agent.updates() == 0);
+  CHECK(agent.reanalyses() == 0);
+  for (int i = 0; i < 9; ++i) agent.update();
+  CHECK(agent.reanalyses() == 0);
+  agent.update();
+  CHECK(agent.updates() == 10);
+  CHECK(agent.reanalyses() == 1);
+  CHECK(agent.total_updates() == 15);
+  // The reanalysed experts replaced the batch's and were written to the records of o_{t+1}.
+  const auto& batch = agent.last_batch();
+  const auto& records = agent.last_records();
+  for (int t = 0; t < 3; ++t) {
+    for (int s = 0; s < 4; ++s) {
+      const auto j = t * batch.size + s;
+      CHECK(agent.buffer().expert_mean(records(t + 1, s)) == batch.expert_mean.col(j));
+      CHECK(agent.buffer().expert_std(records(t + 1, s)) == batch.expert_std.col(j));
+      CHECK((batch.expert_std.col(j).array() >= 0.05f).all());  // a plan, not N(0, 1)
+    }
+  }
+  // Sequences past the first four keep the buffer's (seed: N(0, 1)) experts.
+  CHECK((batch.expert_std.col(5).array() == 1.0f).all());
+}
+
+TEST_CASE("checkpoints: round trip, wrong sizes, truncation, corruption", "[agent][checkpoint]") {
+  const fs::path dir = temp_dir("checkpoint");
+  const fs::path file = dir / "agent.bin";
+  TestAgent agent(light_config(), 2000);
+  fill(agent, 3);
+  for (int i = 0; i < 12; ++i) agent.update();
+  save_checkpoint(agent, file, RunState{150, 3, 1, 1000});
+  CHECK_FALSE(fs::exists(dir / "agent.bin.tmp"));
+
+  TestAgent restored(light_config(), 2000);
+  const RunState run = load_checkpoint(restored, file);
+  CHECK(run.step == 150);
+  CHECK(run.episode == 3);
+  CHECK(restored.model().model_params() == agent.model().model_params());
+  CHECK(restored.model().policy_params() == agent.model().policy_params());
+  CHECK(restored.model().target_value_params() == agent.model().target_value_params());
+  CHECK(restored.model().rest_adam().exp_avg_sq == agent.model().rest_adam().exp_avg_sq);
+  CHECK(restored.model().policy_adam().step == agent.model().policy_adam().step);
+  CHECK(restored.model().scale().value() == agent.model().scale().value());
+  CHECK(restored.rng() == agent.rng());
+  CHECK(restored.updates() == 12);
+  CHECK(restored.reanalyses() == 1);
+  CHECK(restored.buffer().num_episodes() == 3);
+  // Same state: the next update is identical.
+  agent.update();
+  restored.update();
+  CHECK(restored.model().model_params() == agent.model().model_params());
+
+  TestAgent fresh(light_config(), 2000);
+  const auto before = fresh.model().model_params();
+  auto expect_error = [&](const fs::path& path, const char* fragment) {
+    try {
+      load_checkpoint(fresh, path);
+      FAIL("loaded " << path);
+    } catch (const CheckpointError& e) {
+      CHECK_THAT(e.what(), Catch::Matchers::Contains(fragment));
+    }
+    CHECK(fresh.model().model_params() == before);  // untouched
+    CHECK(fresh.buffer().num_episodes() == 0);
+  };
+
+  SECTION("other sizes") {
+    Agent<PointMass, Dims{.obs = 4, .action = 2, .latent = 24, .mlp = 32, .enc = 16}> other(light_config(), 2000);
+    save_checkpoint(other, dir / "other.bin");
+    expect_error(dir / "other.bin", "latent=24");
+  }
+  SECTION("truncated") {
+    const auto size = fs::file_size(file);
+    fs::copy_file(file, dir / "cut.bin");
+    fs::resize_file(dir / "cut.bin", size / 2);
+    expect_error(dir / "cut.bin", "truncated");
+  }
+  SECTION("corrupted") {
+    fs::copy_file(file, dir / "bad.bin");
+    std::fstream f(dir / "bad.bin", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(fs::file_size(file) / 2));
+    f.put('\x5a');
+    f.close();
+    expect_error(dir / "bad.bin", "checksum");
+  }
+  SECTION("missing or not a checkpoint") {
+    expect_error(dir / "nothing.bin", "cannot open");
+    std::ofstream(dir / "text.bin") << "hello, this is not a checkpoint at all";
+    expect_error(dir / "text.bin", "not a bmpc checkpoint");
+  }
+  SECTION("a failed save leaves the previous checkpoint intact") {
+    const auto size = fs::file_size(file);
+    fs::create_directories(dir / "blocked.bin.tmp");  // the temporary file cannot be created
+    CHECK_THROWS_AS(save_checkpoint(agent, dir / "blocked.bin"), Error);
+    fs::copy_file(file, dir / "keep.bin");
+    fs::create_directories(dir / "keep.bin.tmp");
+    CHECK_THROWS_AS(save_checkpoint(agent, dir / "keep.bin"), Error);
+    CHECK(fs::file_size(dir / "keep.bin") == size);
+    TestAgent again(light_config(), 2000);
+    CHECK_NOTHROW(load_checkpoint(again, dir / "keep.bin"));
+  }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a stopped and resumed run continues exactly as an uninterrupted one", "[agent][checkpoint]") {
+  const fs::path dir = temp_dir("resume");
+  AgentConfig config = light_config();
+  config.reanalyze_batch_size = 4;
+  TrainerConfig run;
+  run.total_steps = 400;
+  run.eval_every = 150;
+  run.eval_episodes = 1;
+  run.progress = nullptr;
+
+  // Uninterrupted.
+  TestAgent whole(config, run.total_steps);
+  PointMass env_a;
+  run.output_dir = dir / "whole";
+  Trainer<PointMass, kDims> trainer_a(whole, env_a, env_a, run);
+  trainer_a.run();
+
+  // Stopped at the first episode end at or after step 200, then resumed in a new agent.
+  TestAgent first(config, run.total_steps);
+  PointMass env_b;
+  TrainerConfig part = run;
+  part.output_dir = dir / "parts";
+  part.stop_at = 200;
+  Trainer<PointMass, kDims> trainer_b(first, env_b, env_b, part);
+  trainer_b.run();
+  CHECK(trainer_b.state().step == 200);
+
+  TestAgent second(config, run.total_steps);
+  PointMass env_c;
+  part.stop_at = -1;
+  Trainer<PointMass, kDims> trainer_c(second, env_c, env_c, part);
+  trainer_c.resume(dir / "parts" / "checkpoint.bin");
+  CHECK(trainer_c.state().step == 200);
+  trainer_c.run();
+
+  CHECK(trainer_c.state().step == trainer_a.state().step);
+  CHECK(second.model().model_params() == whole.model().model_params());
+  CHECK(second.model().policy_params() == whole.model().policy_params());
+  CHECK(second.model().target_value_params() == whole.model().target_value_params());
+  CHECK(second.total_updates() == whole.total_updates());
+  CHECK(second.rng() == whole.rng());
+  // The resumed metrics file continues the first part's.
+  std::ifstream metrics(dir / "parts" / "metrics.csv");
+  int headers = 0, rows = 0;
+  for (std::string line; std::getline(metrics, line);) (line.rfind("kind,", 0) == 0 ? headers : rows)++;
+  CHECK(headers == 1);
+  CHECK(rows > 8);
+  fs::remove_all(dir);
+}
+
+namespace {
+// Point mass whose observation turns NaN at a given step.
+struct Faulty : PointMass {
+  int fault_at = 30, steps = 0;
+  Observation<4> reset(std::uint64_t seed) {
+    steps = 0;
+    return PointMass::reset(seed);
+  }
+  StepResult<4> step(const ActionVector<2>& a) {
+    auto r = PointMass::step(a);
+    if (++steps == fault_at) r.observation(1) = std::numeric_limits<float>::quiet_NaN();
+    return r;
+  }
+};
+}  // namespace
+
+TEST_CASE("a non-finite observation from the environment names the step", "[agent]") {
+  Agent<Faulty, kDims> agent(light_config(), 500);
+  Faulty env;
+  TrainerConfig run;
+  run.total_steps = 500;
+  run.eval_episodes = 0;
+  run.progress = nullptr;
+  Trainer<Faulty, kDims> trainer(agent, env, env, run);
+  try {
+    trainer.run();
+    FAIL("no error");
+  } catch (const NumericError& e) {
+    CHECK_THAT(e.what(), Catch::Matchers::Contains("non-finite observation at step 29"));
+  }
+}

@@ -1,0 +1,39 @@
+// BMPC learns the point-mass task within a CI-sized budget.
+
+#include <catch2/catch.hpp>
+
+#include "bmpc/agent.hpp"
+#include "bmpc/env/point_mass.hpp"
+
+using namespace bmpc;
+
+TEST_CASE("BMPC learns to reach the target", "[agent][learning]") {
+  // Reference returns over 50-step episodes (maximum 50), measured over 20 episodes in
+  // tests/env: a uniformly random policy earns 6.8, the hand-tuned PD controller 44.0.
+  // BMPC reached 46.7 (MPC) and 46.2 (network policy) here in 1 min 46 s.
+  constexpr double kRandomReturn = 6.8;
+  constexpr double kPdReturn = 44.0;
+  constexpr Dims kDims{.obs = 4, .action = 2, .latent = 32, .mlp = 64, .enc = 32};
+  AgentConfig config;
+  config.episode_length = 50;
+  config.seed_steps = 500;
+  config.planner.num_samples = 256;  // half the spec's samples and elites: CI budget
+  config.planner.num_elites = 32;
+  config.planner.num_pi_trajs = 12;
+  config.planner.threads = 1;
+  Agent<PointMass, kDims> agent(config, 1200);
+  PointMass train_env, eval_env;
+  TrainerConfig run;
+  run.total_steps = 1200;
+  run.eval_every = 100000;  // at step 0 and at the end
+  run.eval_episodes = 10;
+  run.progress = nullptr;
+  Trainer<PointMass, kDims> trainer(agent, train_env, eval_env, run);
+  trainer.run();
+  const double mpc = trainer.last_eval(ActingPolicy::planner).mean;
+  const double policy = trainer.last_eval(ActingPolicy::network).mean;
+  INFO("MPC " << mpc << ", network policy " << policy);
+  CHECK(mpc > kRandomReturn + 20.0);
+  CHECK(mpc > 0.85 * kPdReturn);
+  CHECK(policy > 0.8 * kPdReturn);  // BMPC's network policy is close to its planner
+}

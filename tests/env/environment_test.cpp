@@ -1,0 +1,95 @@
+// The environment concept, the wrappers and the point-mass toy environment.
+
+#include <catch2/catch.hpp>
+
+#include "bmpc/env.hpp"
+
+using namespace bmpc;
+
+namespace {
+// Reward 1 per step; terminates after `end` steps.
+struct Counter {
+  static constexpr int obs_dim = 1;
+  static constexpr int action_dim = 1;
+  int steps = 0, end = 1000;
+  Observation<1> reset(std::uint64_t) {
+    steps = 0;
+    return Observation<1>::Zero();
+  }
+  StepResult<1> step(const ActionVector<1>&) {
+    ++steps;
+    StepResult<1> r;
+    r.observation << static_cast<float>(steps);
+    r.reward = 1.0;
+    r.terminated = steps >= end;
+    return r;
+  }
+};
+struct NoStep {
+  static constexpr int obs_dim = 1;
+  static constexpr int action_dim = 1;
+  Observation<1> reset(std::uint64_t);
+};
+}  // namespace
+
+static_assert(Environment<Counter>);
+static_assert(Environment<PointMass>);
+static_assert(Environment<ActionRepeat<PointMass>>);
+static_assert(Environment<TimeLimit<ActionRepeat<Counter>>>);
+static_assert(!Environment<int>);
+static_assert(!Environment<NoStep>);
+static_assert(Resettable<NoStep> && !Steppable<NoStep>);
+
+TEST_CASE("action repeat sums rewards and stops when the episode ends", "[env]") {
+  ActionRepeat<Counter> env(Counter{}, 2);
+  env.reset(0);
+  auto r = env.step(ActionVector<1>::Zero());
+  CHECK(r.reward == 2.0);
+  CHECK(r.observation(0) == 2.0f);
+  env.inner().end = 3;
+  r = env.step(ActionVector<1>::Zero());  // inner steps 3 (terminal): stops there
+  CHECK(r.reward == 1.0);
+  CHECK(r.terminated);
+  CHECK_THROWS_AS(ActionRepeat<Counter>(Counter{}, 0), ConfigError);
+}
+
+TEST_CASE("the time limit truncates after max_steps", "[env]") {
+  TimeLimit<Counter> env(Counter{}, 3);
+  env.reset(0);
+  CHECK_FALSE(env.step(ActionVector<1>::Zero()).truncated);
+  CHECK_FALSE(env.step(ActionVector<1>::Zero()).truncated);
+  const auto r = env.step(ActionVector<1>::Zero());
+  CHECK(r.truncated);
+  CHECK_FALSE(r.terminated);
+  env.reset(0);
+  CHECK(env.steps() == 0);
+}
+
+TEST_CASE("point mass: seeded resets, rewards in (0, 1], the PD controller does well", "[env]") {
+  PointMass a, b;
+  CHECK(a.reset(5) == b.reset(5));
+  CHECK(a.reset(5) != a.reset(6));
+  Rng rng(1);
+  double pd = 0, random = 0;
+  const int episodes = 20;
+  for (int e = 0; e < episodes; ++e) {
+    a.reset(100 + e);
+    b.reset(100 + e);
+    for (int t = 0; t < 50; ++t) {
+      const auto r = a.step(a.pd_action());
+      ActionVector<2> u;
+      u << static_cast<float>(2 * rng.uniform() - 1), static_cast<float>(2 * rng.uniform() - 1);
+      const auto s = b.step(u);
+      REQUIRE(r.reward > 0.0);
+      REQUIRE(r.reward <= 1.0);
+      pd += r.reward;
+      random += s.reward;
+      CHECK(r.truncated == (t == 49));
+    }
+  }
+  pd /= episodes;
+  random /= episodes;
+  INFO("PD return " << pd << ", random return " << random);
+  CHECK(pd > 40.0);
+  CHECK(random < 20.0);
+}
