@@ -5,6 +5,7 @@
 
 #include "bmpc/model.hpp"
 #include "support/finite_difference.hpp"
+#include "support/rejects.hpp"
 
 using namespace bmpc;
 using nn::Index;
@@ -210,26 +211,16 @@ TEST_CASE("initialisation follows the spec, with the reference value option", "[
 }
 
 TEST_CASE("impossible model configurations are rejected with a sentence", "[model][config]") {
-  auto rejects = [](auto mutate, const char* fragment) {
-    ModelConfig c;
-    mutate(c);
-    try {
-      c.validate();
-      FAIL("accepted: " << fragment);
-    } catch (const ConfigError& e) {
-      CHECK_THAT(e.what(), Catch::Matchers::Contains(fragment));
-    }
-  };
-  rejects([](ModelConfig& c) { c.horizon = 0; }, "horizon");
-  rejects([](ModelConfig& c) { c.td_horizon = 0; }, "td_horizon");
-  rejects([](ModelConfig& c) { c.discount = 1.5; }, "discount");
-  rejects([](ModelConfig& c) { c.rho = 0.0; }, "rho");
-  rejects([](ModelConfig& c) { c.lr = -1.0; }, "lr");
-  rejects([](ModelConfig& c) { c.adam_beta2 = 1.0; }, "adam_beta2");
-  rejects([](ModelConfig& c) { c.grad_clip_norm = 0.0; }, "grad_clip_norm");
-  rejects([](ModelConfig& c) { c.value_dropout = 1.0; }, "value_dropout");
-  rejects([](ModelConfig& c) { c.vmin = 10.0; }, "vmin");
-  rejects([](ModelConfig& c) { c.log_std = {1.0, -3.0}; }, "lo < hi");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.horizon = 0; }, "horizon");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.td_horizon = 0; }, "td_horizon");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.discount = 1.5; }, "discount");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.rho = 0.0; }, "rho");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.lr = -1.0; }, "lr");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.adam_beta2 = 1.0; }, "adam_beta2");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.grad_clip_norm = 0.0; }, "grad_clip_norm");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.value_dropout = 1.0; }, "value_dropout");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.vmin = 10.0; }, "vmin");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.log_std = {1.0, -3.0}; }, "lo < hi");
   CHECK_THROWS_AS(Tiny(ModelConfig{.horizon = 0}), ConfigError);
   CHECK(discount_from_episode_length(500) == Approx(0.99).epsilon(1e-15));
   CHECK(discount_from_episode_length(10) == 0.95);

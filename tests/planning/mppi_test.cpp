@@ -5,6 +5,7 @@
 #include "bmpc/model.hpp"
 #include "bmpc/planning/mppi.hpp"
 #include "planning/quadratic_model.hpp"
+#include "support/rejects.hpp"
 
 using namespace bmpc;
 using bmpc::test::QuadraticModel;
@@ -241,23 +242,13 @@ TEST_CASE("two threads converge like one", "[planning][threads]") {
 }
 
 TEST_CASE("impossible planner configurations are rejected", "[planning][config]") {
-  auto rejects = [](auto mutate, const char* fragment) {
-    MppiConfig c;
-    mutate(c);
-    try {
-      c.validate();
-      FAIL("accepted: " << fragment);
-    } catch (const ConfigError& e) {
-      CHECK_THAT(e.what(), Catch::Matchers::Contains(fragment));
-    }
-  };
-  rejects([](MppiConfig& c) { c.num_elites = 600; }, "num_elites (600) must not exceed num_samples (512)");
-  rejects([](MppiConfig& c) { c.num_pi_trajs = 512; }, "num_pi_trajs (512) must be below num_samples");
-  rejects([](MppiConfig& c) { c.min_std = 3.0; }, "min_std must not exceed max_std");
-  rejects([](MppiConfig& c) { c.horizon = 0; }, "horizon");
-  rejects([](MppiConfig& c) { c.iterations = 0; }, "iterations");
-  rejects([](MppiConfig& c) { c.temperature = 0.0; }, "temperature");
-  rejects([](MppiConfig& c) { c.threads = 0; }, "threads");
+  test::check_rejects<MppiConfig>([](MppiConfig& c) { c.num_elites = 600; }, "num_elites (600) must not exceed num_samples (512)");
+  test::check_rejects<MppiConfig>([](MppiConfig& c) { c.num_pi_trajs = 512; }, "num_pi_trajs (512) must be below num_samples");
+  test::check_rejects<MppiConfig>([](MppiConfig& c) { c.min_std = 3.0; }, "min_std must not exceed max_std");
+  test::check_rejects<MppiConfig>([](MppiConfig& c) { c.horizon = 0; }, "horizon");
+  test::check_rejects<MppiConfig>([](MppiConfig& c) { c.iterations = 0; }, "iterations");
+  test::check_rejects<MppiConfig>([](MppiConfig& c) { c.temperature = 0.0; }, "temperature");
+  test::check_rejects<MppiConfig>([](MppiConfig& c) { c.threads = 0; }, "threads");
   Model3 model;
   CHECK_THROWS_AS(Mppi<Model3>(model, MppiConfig{.num_elites = 0}), ConfigError);
 }

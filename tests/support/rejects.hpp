@@ -1,0 +1,24 @@
+#pragma once
+// Checks that a configuration is rejected with a sentence that names the problem.
+
+#include <catch2/catch.hpp>
+
+#include "bmpc/error.hpp"
+
+namespace bmpc::test {
+
+/// Applies `mutate` to a default `Config` and expects validate() to throw a ConfigError
+/// whose message contains `fragment`.
+template <typename Config, typename Mutate>
+void check_rejects(Mutate mutate, const char* fragment) {
+  Config c;
+  mutate(c);
+  try {
+    c.validate();
+    FAIL("accepted: " << fragment);
+  } catch (const ConfigError& e) {
+    CHECK_THAT(e.what(), Catch::Matchers::Contains(fragment));
+  }
+}
+
+}  // namespace bmpc::test
