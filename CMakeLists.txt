@@ -14,7 +14,7 @@ endif()
 option(BMPC_BUILD_TESTS "Build the bmpc unit tests" ${bmpc_is_top_level})
 option(BMPC_BUILD_EXAMPLES "Build the bmpc examples" ${bmpc_is_top_level})
 option(BMPC_BUILD_BENCHMARKS "Build the bmpc benchmarks" ${bmpc_is_top_level})
-option(BMPC_BENCHMARK_NATIVE "Compile benchmarks with -O3 -march=native" ON)
+option(BMPC_NATIVE "Compile the tests, examples and benchmarks with -O3 -march=native" ON)
 option(BMPC_INSTALL "Generate the install target" ${bmpc_is_top_level})
 
 if(bmpc_is_top_level AND NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -59,6 +59,10 @@ endif()
 add_library(bmpc_build_options INTERFACE)
 target_compile_options(bmpc_build_options INTERFACE
   $<$<CXX_COMPILER_ID:GNU>:-Wno-stringop-overflow -Wno-aggressive-loop-optimizations>)
+# They run where they are built: use the whole instruction set (AVX-512 here is 4x SSE2).
+if(BMPC_NATIVE)
+  target_compile_options(bmpc_build_options INTERFACE -O3 -march=native)
+endif()
 
 if(BMPC_BUILD_TESTS)
   enable_testing()

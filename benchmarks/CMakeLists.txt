@@ -2,9 +2,6 @@ find_package(benchmark REQUIRED)
 
 add_library(bmpc_benchmark_options INTERFACE)
 target_link_libraries(bmpc_benchmark_options INTERFACE bmpc::bmpc bmpc_build_options benchmark::benchmark_main)
-if(BMPC_BENCHMARK_NATIVE)
-  target_compile_options(bmpc_benchmark_options INTERFACE -O3 -march=native)
-endif()
 
 add_executable(bmpc_bench_mlp mlp_bench.cpp)
 target_link_libraries(bmpc_bench_mlp PRIVATE bmpc_benchmark_options)

@@ -10,6 +10,23 @@ find_package(Threads REQUIRED)
 add_executable(bmpc_point_mass point_mass/main.cpp)
 target_link_libraries(bmpc_point_mass PRIVATE bmpc::bmpc bmpc_build_options Threads::Threads)
 if(BMPC_BUILD_TESTS)
-  add_test(NAME "example: point_mass" COMMAND bmpc_point_mass --steps 600 --threads 1 --out ${CMAKE_CURRENT_BINARY_DIR}/point_mass_test)
+  add_test(NAME "example: point_mass" COMMAND bmpc_point_mass --steps 600 --out ${CMAKE_CURRENT_BINARY_DIR}/point_mass_test)
   set_tests_properties("example: point_mass" PROPERTIES PASS_REGULAR_EXPRESSION "final evaluation")
+endif()
+
+# The point-mass example's sizes, shared with the deploy example.
+target_include_directories(bmpc_point_mass PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+
+add_executable(bmpc_deploy deploy/main.cpp)
+target_include_directories(bmpc_deploy PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(bmpc_deploy PRIVATE bmpc::bmpc bmpc_build_options Threads::Threads)
+
+add_executable(bmpc_custom_env custom_env/main.cpp)
+target_link_libraries(bmpc_custom_env PRIVATE bmpc::bmpc bmpc_build_options Threads::Threads)
+
+if(BMPC_BUILD_TESTS)
+  add_test(NAME "example: deploy" COMMAND bmpc_deploy --policy-steps 500 --planner-steps 20 --threads 1)
+  set_tests_properties("example: deploy" PROPERTIES PASS_REGULAR_EXPRESSION "MPC planner .*median")
+  add_test(NAME "example: custom_env" COMMAND bmpc_custom_env --steps 600 --light --out ${CMAKE_CURRENT_BINARY_DIR}/custom_env_test)
+  set_tests_properties("example: custom_env" PROPERTIES PASS_REGULAR_EXPRESSION "network policy on a new set point")
 endif()

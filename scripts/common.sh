@@ -7,7 +7,7 @@ BMPC_BUILD_DIR="${BMPC_BUILD_DIR:-$BMPC_ROOT/build/release}"
 BMPC_JOBS="$(nproc)"
 
 # The Debian 12 packages every build needs.
-BMPC_PACKAGES=(cmake g++ make libeigen3-dev catch2 libbenchmark-dev nlohmann-json3-dev)
+BMPC_PACKAGES=(cmake g++ make libeigen3-dev catch2 libbenchmark-dev nlohmann-json3-dev doxygen)
 
 bmpc_require_packages() {
   local missing=()

@@ -82,6 +82,7 @@ add_test(NAME "package: install and find_package"
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/package_test
     -DCXX=${CMAKE_CXX_COMPILER}
     -DGENERATOR=${CMAKE_GENERATOR}
+    -DVERSION=${PROJECT_VERSION}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run.cmake)
 
 bmpc_add_test(planning_tests planning/mppi_test.cpp)
@@ -96,3 +97,9 @@ bmpc_add_test(agent_tests agent/agent_test.cpp)
 target_link_libraries(agent_tests PRIVATE Threads::Threads)
 bmpc_add_test(end_to_end_tests agent/end_to_end_test.cpp)
 target_link_libraries(end_to_end_tests PRIVATE Threads::Threads)
+
+# The API reference builds without a single Doxygen warning.
+find_program(DOXYGEN doxygen REQUIRED)
+add_test(NAME "docs: doxygen without warnings"
+  COMMAND ${CMAKE_COMMAND} -DDOXYGEN=${DOXYGEN} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/doxygen/check.cmake)

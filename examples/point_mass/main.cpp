@@ -10,9 +10,11 @@
 #include <string>
 #include <unistd.h>
 
+#include "point_mass/dims.hpp"
+
 namespace {
 
-constexpr bmpc::Dims kDims{.obs = 4, .action = 2, .latent = 32, .mlp = 64, .enc = 32};
+constexpr bmpc::Dims kDims = examples::point_mass_dims;
 
 long number(const char* flag, const char* value) {
   char* end = nullptr;

@@ -50,10 +50,11 @@ TEST_CASE("inference and training forwards agree without dropout", "[nn][mlp]") 
   CHECK(net.forward_train(p.data(), x, tape, rng) == y);
   CHECK(tape.input() == x);
 
-  SECTION("a workspace serves any smaller batch, column by column identical") {
+  SECTION("a workspace serves any smaller batch") {
+    // The same up to rounding: the product kernels treat column counts differently.
     Batch<double, 16> y3(16, 3);
     net.forward(p.data(), x.leftCols(3), y3, ws);
-    CHECK(y3 == y.leftCols(3));
+    CHECK((y3 - y.leftCols(3)).cwiseAbs().maxCoeff() <= 1e-14);
   }
 }
 

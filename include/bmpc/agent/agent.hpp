@@ -39,17 +39,17 @@ class Agent {
                 "bmpc::Agent: the environment's action_dim differs from Dims::action");
 
  public:
-  using Model = WorldModel<D, float>;
-  using Planner = Mppi<Model>;
-  using Buffer = ReplayBuffer<D.obs, D.action>;
-  using Obs = Observation<D.obs>;
-  using Action = ActionVector<D.action>;
-  using Index = nn::Index;
-  static constexpr Dims dims = D;
+  using Model = WorldModel<D, float>;             ///< the world model
+  using Planner = Mppi<Model>;                    ///< the MPPI planner over the model
+  using Buffer = ReplayBuffer<D.obs, D.action>;   ///< the replay buffer
+  using Obs = Observation<D.obs>;                 ///< one observation
+  using Action = ActionVector<D.action>;          ///< one action, in [-1, 1]
+  using Index = nn::Index;                        ///< sizes and column indices
+  static constexpr Dims dims = D;                 ///< the sizes
 
   /// What act() chose and, for planner actions, the plan's expert distribution.
   struct Decision {
-    Action action;
+    Action action;     ///< the action to take, in [-1, 1]
     Action mean;       ///< a* (NaN unless planned)
     Action std;        ///< σ₀ (NaN unless planned)
     float value = 0;   ///< G* (NaN unless planned)
@@ -69,18 +69,27 @@ class Agent {
   Agent(const Agent&) = delete;
   Agent& operator=(const Agent&) = delete;
 
+  /// The resolved configuration (see AgentConfig::resolved).
   const AgentConfig& config() const noexcept { return config_; }
+  /// The world model.
   Model& model() noexcept { return model_; }
+  /// The world model.
   const Model& model() const noexcept { return model_; }
+  /// The planner.
   Planner& planner() noexcept { return planner_; }
+  /// The replay buffer.
   Buffer& buffer() noexcept { return buffer_; }
+  /// The agent's generator: batch sampling, network-policy noise and random actions.
   Rng& rng() noexcept { return rng_; }
   /// Non-pretraining updates so far (the reanalysis clock).
   long updates() const noexcept { return updates_; }
   /// All updates so far, pretraining included.
   long total_updates() const noexcept { return total_updates_; }
+  /// Reanalyses run so far.
   long reanalyses() const noexcept { return reanalyses_; }
+  /// Updates skipped for a non-finite loss or gradient.
   long skipped_updates() const noexcept { return skipped_; }
+  /// Restores updates(), total_updates(), reanalyses() and skipped_updates() (checkpoints).
   void set_counters(long updates, long total, long reanalyses, long skipped) noexcept {
     updates_ = updates;
     total_updates_ = total;
@@ -145,6 +154,7 @@ class Agent {
 
   /// The last sampled batch and its ring positions ((H + 1) × batch).
   const TrainingBatch<D, float>& last_batch() const noexcept { return batch_; }
+  /// Ring positions of the last batch's records: (H + 1) × batch, column b for sequence b.
   const Eigen::Matrix<Index, Eigen::Dynamic, Eigen::Dynamic>& last_records() const noexcept { return records_; }
 
  private:

@@ -13,10 +13,10 @@
 namespace bmpc {
 
 /// \brief Everything an Agent needs besides its sizes. Defaults are the spec's;
-/// `resolve()` fills the values the spec derives from the episode length and run length.
+/// `resolved()` fills the values the spec derives from the episode length and run length.
 struct AgentConfig {
-  ModelConfig model;
-  MppiConfig planner;
+  ModelConfig model;              ///< world model and update
+  MppiConfig planner;             ///< planner (its horizon must equal model.horizon)
   int batch_size = 256;           ///< sequences per update
   int reanalyze_interval = 10;    ///< every k-th non-pretraining update reanalyses
   int reanalyze_batch_size = 20;  ///< sequences re-planned per reanalysis
@@ -24,7 +24,7 @@ struct AgentConfig {
   int episode_length = 500;       ///< agent steps per episode: sets γ and the seed phase
   long seed_steps = -1;           ///< -1: max(1000, 5 · episode_length)
   long buffer_capacity = -1;      ///< records; -1: min(1e6, total steps) plus reset records
-  std::uint64_t seed = 1;
+  std::uint64_t seed = 1;         ///< model generator seed; planner seed + 1, agent seed + 2
 
   /// Fills the derived defaults for a run of `total_steps`, sets γ from the episode
   /// length in the model and planner, and validates everything.
@@ -45,6 +45,7 @@ struct AgentConfig {
     return c;
   }
 
+  /// Throws ConfigError naming the first invalid value; the -1 defaults must be resolved first.
   void validate() const {
     auto fail = [](const std::string& what) { throw ConfigError("AgentConfig: " + what); };
     model.validate();

@@ -19,10 +19,11 @@
 
 namespace bmpc {
 
+/// \brief Settings of the training loop: run length, evaluation, checkpoints, progress.
 struct TrainerConfig {
   long total_steps = 100'000;    ///< environment (agent) steps
   long eval_every = 50'000;      ///< steps between evaluations (also at step 0)
-  int eval_episodes = 10;
+  int eval_episodes = 10;        ///< episodes per evaluation; 0: no evaluation
   bool eval_network_policy = true;  ///< also evaluate the network policy alone
   std::filesystem::path output_dir;  ///< metrics.csv and checkpoint.bin; empty: none
   long checkpoint_every = 0;     ///< steps between checkpoints (at episode ends); 0: at the end only
@@ -30,9 +31,10 @@ struct TrainerConfig {
   long stop_at = -1;             ///< stop at the first episode end at or after this step
   std::uint64_t env_seed = 0;    ///< training episode e resets with env_seed + e
   std::FILE* progress = stdout;  ///< nullptr: quiet
-  bool progress_is_terminal = false;  ///< rewrite one line (\r) instead of printing lines
+  bool progress_is_terminal = false;  ///< rewrite one line (carriage return) instead of printing lines
   double progress_interval = 10.0;    ///< seconds between lines when not a terminal
 
+  /// Throws ConfigError naming the first out-of-range value.
   void validate() const {
     if (total_steps < 1) throw ConfigError("TrainerConfig: total_steps must be at least 1");
     if (eval_every < 1) throw ConfigError("TrainerConfig: eval_every must be at least 1");
@@ -43,27 +45,34 @@ struct TrainerConfig {
 
 /// Mean and standard deviation of evaluation returns.
 struct EvalResult {
-  double mean = 0;
-  double std = 0;
-  int episodes = 0;
+  double mean = 0;   ///< mean return
+  double std = 0;    ///< population standard deviation of the returns
+  int episodes = 0;  ///< episodes evaluated (0: no evaluation yet)
 };
 
 /// \brief Trains an Agent online on an environment.
+/// \tparam Env the environment type of the agent
+/// \tparam D   the agent's sizes
 template <typename Env, Dims D>
 class Trainer {
  public:
-  using AgentType = Agent<Env, D>;
+  using AgentType = Agent<Env, D>;  ///< the agent trained
 
   /// `train_env` and `eval_env` may be the same object.
   Trainer(AgentType& agent, Env& train_env, Env& eval_env, const TrainerConfig& config)
       : agent_(agent), env_(train_env), eval_env_(eval_env), config_((config.validate(), config)) {}
 
+  /// Where the run stands.
   const RunState& state() const noexcept { return state_; }
+  /// Return of each training episode this Trainer ran, in order.
   const std::vector<double>& train_returns() const noexcept { return train_returns_; }
+  /// Latest evaluation of the network policy (`p` = network) or of the MPC (otherwise).
   const EvalResult& last_eval(ActingPolicy p) const noexcept {
     return p == ActingPolicy::network ? last_policy_eval_ : last_mpc_eval_;
   }
+  /// output_dir / "checkpoint.bin".
   std::filesystem::path checkpoint_path() const { return config_.output_dir / "checkpoint.bin"; }
+  /// output_dir / "metrics.csv".
   std::filesystem::path metrics_path() const { return config_.output_dir / "metrics.csv"; }
 
   /// Continues from a checkpoint written by an earlier run.

@@ -23,12 +23,27 @@ namespace bmpc {
 /// after step i, the action taken and reward received at step i, and the plan's
 /// (mean a*, std σ₀, value G*) computed at the previous observation (NaN for random
 /// actions).
+/// \tparam ObsDim observation size
+/// \tparam ActionDim action size
 template <int ObsDim, int ActionDim>
 struct Episode {
+  /// \var obs
+  /// Observations: obs × records.
+  /// \var action
+  /// Action taken at each step: action × records.
+  /// \var expert_mean
+  /// The plan's mean a*: action × records.
+  /// \var expert_std
+  /// The plan's std σ₀: action × records.
+  /// \var reward
+  /// Reward received at each step: 1 × records.
+  /// \var expert_value
+  /// The plan's value G*: 1 × records.
   nn::Batch<float, ObsDim> obs;
   nn::Batch<float, ActionDim> action, expert_mean, expert_std;
   nn::Batch<float, 1> reward, expert_value;
 
+  /// Records held: T + 1 after T steps, 0 before begin().
   nn::Index records() const noexcept { return obs.cols(); }
 
   /// Starts the episode with its reset observation.
@@ -53,6 +68,7 @@ struct Episode {
     expert_value(0, i) = value;
   }
 
+  /// Removes every record; begin() starts the next episode.
   void clear() { resize(0); }
 
  private:
@@ -75,18 +91,21 @@ struct Episode {
 };
 
 /// \brief A ring of `capacity` records holding whole episodes, oldest evicted first.
+/// \tparam ObsDim observation size
+/// \tparam ActionDim action size
 template <int ObsDim, int ActionDim>
 class ReplayBuffer {
  public:
-  using Index = nn::Index;
+  using Index = nn::Index;  ///< record counts and ring positions
 
   /// Where an episode lives: its first record's ring position and its record count.
   struct Span {
-    Index start;
-    Index length;
+    Index start;       ///< ring position of the first record
+    Index length;      ///< records in the episode
     std::uint64_t id;  ///< 0, 1, 2, … in the order episodes were added
   };
 
+  /// Preallocates `capacity` records (at least 2; ConfigError otherwise).
   explicit ReplayBuffer(Index capacity) : capacity_(capacity) {
     if (capacity < 2) throw ConfigError("ReplayBuffer: capacity must be at least 2 records");
     obs_.resize(ObsDim, capacity);
@@ -97,11 +116,15 @@ class ReplayBuffer {
     value_.resize(1, capacity);
   }
 
+  /// Records the ring can hold.
   Index capacity() const noexcept { return capacity_; }
   /// Records held.
   Index size() const noexcept { return used_; }
+  /// Episodes held.
   Index num_episodes() const noexcept { return static_cast<Index>(episodes_.size()); }
+  /// The episodes held, oldest first.
   const std::deque<Span>& episodes() const noexcept { return episodes_; }
+  /// Episodes added so far, evicted ones included.
   std::uint64_t episodes_added() const noexcept { return next_id_; }
 
   /// Stores a finished episode, evicting the oldest whole episodes it would overwrite.
@@ -178,11 +201,17 @@ class ReplayBuffer {
   }
 
   // Read access to one record (tests, checkpoints).
+  /// Observation at ring position `r` (0 ≤ r < capacity).
   auto observation(Index r) const { return obs_.col(r); }
+  /// Action at ring position `r` (NaN for a reset record).
   auto action(Index r) const { return action_.col(r); }
+  /// Reward at ring position `r` (NaN for a reset record).
   float reward(Index r) const { return reward_(0, r); }
+  /// Expert mean a* at ring position `r` (NaN when missing).
   auto expert_mean(Index r) const { return mean_.col(r); }
+  /// Expert std σ₀ at ring position `r` (NaN when missing).
   auto expert_std(Index r) const { return std_.col(r); }
+  /// Expert value G* at ring position `r` (NaN when missing).
   float expert_value(Index r) const { return value_(0, r); }
 
   /// Visits the storage for serialisation: f(name, float* data, count).
@@ -197,11 +226,17 @@ class ReplayBuffer {
   }
   /// The ring's bookkeeping, for checkpoints.
   struct State {
+    /// \var head
+    /// Next ring position to write.
+    /// \var used
+    /// Records held by stored episodes.
     Index head = 0, used = 0;
-    std::uint64_t next_id = 0;
-    std::deque<Span> episodes;
+    std::uint64_t next_id = 0;   ///< id of the next episode added
+    std::deque<Span> episodes;   ///< the episodes held, oldest first
   };
+  /// A copy of the ring's bookkeeping.
   State state() const { return State{head_, used_, next_id_, episodes_}; }
+  /// Restores bookkeeping taken by state(), unvalidated; the records come via for_each_block.
   void set_state(const State& s) {
     head_ = s.head;
     used_ = s.used;

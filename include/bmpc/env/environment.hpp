@@ -17,7 +17,8 @@ using Observation = Eigen::Matrix<float, Dim, 1>;
 template <int Dim>
 using ActionVector = Eigen::Matrix<float, Dim, 1>;
 
-/// What one environment step returns.
+/// \brief What one environment step returns.
+/// \tparam ObsDim observation size
 template <int ObsDim>
 struct StepResult {
   Observation<ObsDim> observation;  ///< the observation after the step

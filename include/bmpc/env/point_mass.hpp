@@ -18,17 +18,21 @@
 
 namespace bmpc {
 
+/// \brief A 2-D point mass pushed towards the origin (dynamics and reward: see point_mass.hpp).
 class PointMass {
  public:
-  static constexpr int obs_dim = 4;
-  static constexpr int action_dim = 2;
+  static constexpr int obs_dim = 4;     ///< observation (px, py, vx, vy)
+  static constexpr int action_dim = 2;  ///< force (ax, ay), clamped to [-1, 1]
 
+  /// Episodes of `episode_length` steps; throws ConfigError unless it is at least 1.
   explicit PointMass(int episode_length = 50) : episode_length_(episode_length) {
     if (episode_length < 1) throw ConfigError("PointMass: episode_length must be at least 1");
   }
 
+  /// Steps after which an episode is truncated.
   int episode_length() const noexcept { return episode_length_; }
 
+  /// Starts at rest from a position uniform in [-1, 1]² drawn from `seed`; returns (p, v).
   Observation<4> reset(std::uint64_t seed) {
     Rng rng(seed);
     px_ = 2.0 * rng.uniform() - 1.0;
@@ -38,6 +42,7 @@ class PointMass {
     return observe();
   }
 
+  /// One step of the dynamics; never terminates, truncates after episode_length() steps.
   StepResult<4> step(const ActionVector<2>& action) {
     const double ax = std::clamp(static_cast<double>(action(0)), -1.0, 1.0);
     const double ay = std::clamp(static_cast<double>(action(1)), -1.0, 1.0);

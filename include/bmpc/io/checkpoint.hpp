@@ -28,7 +28,9 @@ class CheckpointError : public Error {
 
 namespace io {
 
+/// The 8 bytes that open every checkpoint file, "BMPCCKPT" (no terminator).
 inline constexpr char checkpoint_magic[8] = {'B', 'M', 'P', 'C', 'C', 'K', 'P', 'T'};
+/// The format version written, and the only one read.
 inline constexpr std::uint32_t checkpoint_version = 1;
 
 /// FNV-1a, 64 bits.
@@ -42,16 +44,18 @@ inline std::uint64_t fnv1a(std::string_view bytes, std::uint64_t hash = 0xcbf29c
 
 /// What identifies a checkpoint's layout.
 struct CheckpointHeader {
-  std::uint32_t version = checkpoint_version;
+  std::uint32_t version = checkpoint_version;  ///< format version
   std::uint32_t scalar_bytes = 4;  ///< 4: float, 8: double
-  std::array<std::int32_t, 9> dims{};
+  std::array<std::int32_t, 9> dims{};  ///< the Dims fields in declaration order, obs … simnorm_group
 
+  /// The header of an agent of sizes `d` with `scalar_bytes`-byte scalars.
   static CheckpointHeader of(const Dims& d, std::uint32_t scalar_bytes) {
     CheckpointHeader h;
     h.scalar_bytes = scalar_bytes;
     h.dims = {d.obs, d.action, d.latent, d.mlp, d.enc, d.num_enc_layers, d.num_q, d.num_bins, d.simnorm_group};
     return h;
   }
+  /// Scalar type and sizes as text, e.g. "float obs=4 action=1 …" (for error messages).
   std::string describe() const {
     static const char* names[] = {"obs", "action", "latent", "mlp", "enc", "num_enc_layers",
                                   "num_q", "num_bins", "simnorm_group"};
@@ -64,14 +68,17 @@ struct CheckpointHeader {
 /// Collects named sections and writes them atomically.
 class CheckpointWriter {
  public:
+  /// An empty checkpoint with `header`.
   explicit CheckpointWriter(const CheckpointHeader& header) : header_(header) {}
 
+  /// Appends section `name` with a copy of the `bytes` bytes at `data`.
   void add(const std::string& name, const void* data, std::size_t bytes) {
     put<std::uint32_t>(static_cast<std::uint32_t>(name.size()));
     payload_.append(name);
     put<std::uint64_t>(bytes);
     payload_.append(static_cast<const char*>(data), bytes);
   }
+  /// Appends section `name` with a raw copy of `count` values of type T.
   template <typename T>
   void add_values(const std::string& name, const T* values, std::size_t count) {
     add(name, values, count * sizeof(T));
@@ -175,6 +182,7 @@ class CheckpointReader {
     }
   }
 
+  /// Whether section `name` exists.
   bool has(const std::string& name) const { return sections_.count(name) != 0; }
 
   /// The bytes of a section, which must hold exactly `bytes`.
@@ -192,12 +200,14 @@ class CheckpointReader {
     const auto it = sections_.find(name);
     return it == sections_.end() ? 0 : it->second.size();
   }
+  /// Copies section `name` into `out`; it must hold exactly `count` values of type T.
   template <typename T>
   void read_values(const std::string& name, T* out, std::size_t count) const {
     const std::string_view s = section(name, count * sizeof(T));
     std::memcpy(out, s.data(), s.size());
   }
 
+  /// Throws CheckpointError naming the file and the reason `why`.
   [[noreturn]] void fail(const std::string& why) const {
     throw CheckpointError("checkpoint " + path_ + ": " + why);
   }

@@ -18,9 +18,10 @@ inline constexpr double entropy_ratio_epsilon = 1e-8;
 
 /// \brief Bounds [lo, hi] of a policy's log standard deviation.
 struct LogStdBounds {
-  double lo = -3.0;
-  double hi = 1.0;
+  double lo = -3.0;  ///< lowest log σ
+  double hi = 1.0;   ///< highest log σ
 
+  /// Throws ConfigError unless lo and hi are finite with lo < hi.
   void validate() const {
     if (!(lo < hi) || !std::isfinite(lo) || !std::isfinite(hi)) {
       throw ConfigError("LogStdBounds: need finite lo < hi");

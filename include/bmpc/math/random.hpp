@@ -16,19 +16,25 @@ namespace bmpc {
 /// std::uniform_random_bit_generator.
 class Rng {
  public:
+  /// A raw draw: 64 random bits.
   using result_type = std::uint64_t;
+  /// The 256-bit state, as four words.
   using State = std::array<std::uint64_t, 4>;
 
   /// Seeds the state with splitmix64, as the generator's authors recommend.
   explicit Rng(std::uint64_t seed = 0) noexcept { this->seed(seed); }
 
+  /// Reseeds the state with splitmix64 from `seed`, as the constructor does.
   void seed(std::uint64_t seed) noexcept {
     for (auto& word : state_) word = splitmix64(seed);
   }
 
+  /// Smallest raw draw, 0.
   static constexpr result_type min() noexcept { return 0; }
+  /// Largest raw draw, 2^64 - 1.
   static constexpr result_type max() noexcept { return ~result_type{0}; }
 
+  /// The next raw draw; advances the state by one step.
   result_type operator()() noexcept {
     const std::uint64_t result = rotl(state_[0] + state_[3], 23) + state_[0];
     const std::uint64_t t = state_[1] << 17;
@@ -90,9 +96,12 @@ class Rng {
     state_ = acc;
   }
 
+  /// The current state, e.g. to save in a checkpoint.
   const State& state() const noexcept { return state_; }
+  /// Restores a state returned by state().
   void set_state(const State& state) noexcept { state_ = state; }
 
+  /// Equal when the states are equal.
   friend bool operator==(const Rng&, const Rng&) = default;
 
  private:

@@ -13,16 +13,19 @@
 namespace bmpc {
 
 /// \brief An exponential moving average of a batch's 5th–95th percentile range, floored.
+/// \tparam S scalar type of the values and the scale
 template <typename S>
 class RunningScale {
  public:
+  /// \brief Rate, floor, initial value and percentile range of the scale.
   struct Options {
-    double tau = 0.01;
-    double floor = 1.0;
-    double initial = 1.0;
-    double low_percentile = 5.0;
-    double high_percentile = 95.0;
+    double tau = 0.01;              ///< τ, the moving-average rate, in (0, 1]
+    double floor = 1.0;             ///< lower bound on the range, > 0
+    double initial = 1.0;           ///< scale before the first update, > 0
+    double low_percentile = 5.0;    ///< lower percentile of the range, ≥ 0
+    double high_percentile = 95.0;  ///< upper percentile, above the lower one and ≤ 100
 
+    /// Throws ConfigError unless every option is in its range.
     void validate() const {
       if (!(tau > 0.0 && tau <= 1.0)) throw ConfigError("RunningScale: tau must be in (0, 1]");
       if (!(floor > 0.0)) throw ConfigError("RunningScale: floor must be > 0");
@@ -36,17 +39,34 @@ class RunningScale {
 
   /// What one update saw.
   struct Step {
+    /// \var before
+    /// \brief the scale before the update
+    /// \var low
+    /// \brief the batch's low percentile
+    /// \var high
+    /// \brief the batch's high percentile
+    /// \var range
+    /// \brief high - low
+    /// \var clamped
+    /// \brief the range, or the floor when the range does not exceed it
+    /// \var after
+    /// \brief the scale after the update
     S before, low, high, range, clamped, after;
-    bool floor_active;
+    bool floor_active;  ///< the floor replaced the range
   };
 
+  /// Starts at `options.initial`, with room to sort `capacity` values without allocating;
+  /// throws ConfigError on invalid options.
   explicit RunningScale(const Options& options = {}, std::size_t capacity = 0)
       : options_((options.validate(), options)), value_(static_cast<S>(options.initial)) {
     sorted_.reserve(capacity);
   }
 
+  /// The current scale S.
   S value() const noexcept { return value_; }
+  /// Sets the scale, e.g. when loading a checkpoint.
   void set_value(S v) noexcept { value_ = v; }
+  /// The options given at construction.
   const Options& options() const noexcept { return options_; }
 
   /// The p-th percentile of sorted values by linear interpolation at p · (n - 1) / 100

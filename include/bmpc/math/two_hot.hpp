@@ -33,16 +33,18 @@ class TwoHot {
   static_assert(Bins >= 2, "bmpc::TwoHot<Bins>: at least two bins are needed");
 
  public:
-  static constexpr int num_bins = Bins;
+  static constexpr int num_bins = Bins;  ///< number of support points
 
-  /// A two-hot code: weight 1 - upper_weight at `lower`, upper_weight at `upper`.
+  /// \brief A two-hot code: weight 1 - upper_weight at `lower`, upper_weight at `upper`.
+  /// \tparam S scalar type of the weight
   template <typename S>
   struct Code {
-    int lower;
+    int lower;  ///< index of the lower support point, in [0, Bins)
     int upper;  ///< (lower + 1) mod Bins
-    S upper_weight;
+    S upper_weight;  ///< weight of `upper`, the fractional position above `lower`
   };
 
+  /// Support on [vmin, vmax] in symlog space; throws ConfigError unless finite vmin < vmax.
   explicit TwoHot(double vmin = -10.0, double vmax = 10.0) : vmin_(vmin), vmax_(vmax) {
     if (!(vmin < vmax) || !std::isfinite(vmin) || !std::isfinite(vmax)) {
       throw ConfigError("TwoHot: the support needs finite vmin < vmax");
@@ -53,8 +55,11 @@ class TwoHot {
     }
   }
 
+  /// The first support point (symlog space).
   double vmin() const noexcept { return vmin_; }
+  /// The last support point (symlog space).
   double vmax() const noexcept { return vmax_; }
+  /// Spacing of the support, (vmax - vmin) / (Bins - 1).
   double bin_size() const noexcept { return (vmax_ - vmin_) / (Bins - 1); }
   /// Support point i, vmin + i · bin_size (in symlog space).
   template <typename S>
@@ -139,6 +144,7 @@ class TwoHot {
     return loss;
   }
 
+  /// The soft cross-entropy of one column of logits, without the gradient.
   template <typename Col>
   typename Col::Scalar cross_entropy(const Col& logits, typename Col::Scalar target) const noexcept {
     return cross_entropy(logits, target, static_cast<Eigen::Matrix<typename Col::Scalar, Bins, 1>*>(nullptr));

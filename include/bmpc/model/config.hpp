@@ -33,30 +33,31 @@ struct ModelConfig {
   int td_horizon = 1;              ///< N of the model-based TD target
   double discount = 0.99;          ///< γ; see discount_from_episode_length
   double rho = 0.5;                ///< temporal weight ρ^t
-  double consistency_coef = 20.0;
-  double reward_coef = 0.1;
-  double value_coef = 0.1;
-  double lr = 3e-4;
-  double enc_lr_scale = 0.3;
-  double adam_beta1 = 0.9;
-  double adam_beta2 = 0.999;
-  double adam_eps = 1e-8;
-  double grad_clip_norm = 20.0;
+  double consistency_coef = 20.0;  ///< c_cons: weight of the consistency loss
+  double reward_coef = 0.1;        ///< c_rew: weight of the reward loss
+  double value_coef = 0.1;         ///< c_val: weight of the value loss
+  double lr = 3e-4;                ///< Adam learning rate of the model
+  double enc_lr_scale = 0.3;       ///< the encoder's learning rate is lr · enc_lr_scale
+  double adam_beta1 = 0.9;         ///< Adam β1 (model and policy)
+  double adam_beta2 = 0.999;       ///< Adam β2 (model and policy)
+  double adam_eps = 1e-8;          ///< Adam ε of the model
+  double grad_clip_norm = 20.0;    ///< global-norm clip of the model gradient
   double tau = 0.01;               ///< Polyak rate of the target value nets
   // Policy imitation (spec §4).
-  double entropy_coef = 1e-4;
-  double pi_adam_eps = 1e-5;
-  double pi_lr = 3e-4;
-  double pi_grad_clip_norm = 20.0;
-  double scale_tau = 0.01;
+  double entropy_coef = 1e-4;      ///< weight of the scaled entropy in the policy loss
+  double pi_adam_eps = 1e-5;       ///< Adam ε of the policy
+  double pi_lr = 3e-4;             ///< Adam learning rate of the policy
+  double pi_grad_clip_norm = 20.0; ///< global-norm clip of the policy gradient
+  double scale_tau = 0.01;         ///< moving-average rate of the running KL scale
   // Networks (spec §1).
   double value_dropout = 0.01;     ///< dropout of each value net's first layer
-  double vmin = -10.0;             ///< two-hot support, symlog space
-  double vmax = 10.0;
+  double vmin = -10.0;             ///< lower end of the two-hot support, symlog space
+  double vmax = 10.0;              ///< upper end of the two-hot support, symlog space
   LogStdBounds log_std{-3.0, 1.0};          ///< acting, TD target and policy loss
   LogStdBounds explore_log_std{-2.0, 1.0};  ///< policy trajectories of reanalysis plans
-  ValueInit value_init = ValueInit::spec;
+  ValueInit value_init = ValueInit::spec;  ///< how the value ensemble is initialised
 
+  /// Throws ConfigError naming the first value out of range.
   void validate() const {
     auto fail = [](const std::string& what) { throw ConfigError("ModelConfig: " + what); };
     auto positive = [&](double v, const char* name) {

@@ -28,16 +28,19 @@ namespace bmpc {
 
 /// \brief One training batch of `size` sequences of H + 1 steps, time-major: column
 /// t · size + b holds step t of sequence b.
+/// \tparam D the sizes
+/// \tparam S scalar type
 template <Dims D, typename S = float>
 struct TrainingBatch {
-  int horizon = 0;
-  nn::Index size = 0;
+  int horizon = 0;                     ///< H: model steps per sequence
+  nn::Index size = 0;                  ///< sequences per batch
   nn::Batch<S, D.obs> obs;             ///< o_0..o_H: obs × (H + 1) · size
   nn::Batch<S, D.action> action;       ///< a_0..a_{H-1}: action × H · size
   nn::Batch<S, 1> reward;              ///< r_0..r_{H-1}: 1 × H · size
-  nn::Batch<S, D.action> expert_mean;  ///< planner's (μᴱ, σᴱ) at o_t; NaN reads as N(0, 1)
-  nn::Batch<S, D.action> expert_std;
+  nn::Batch<S, D.action> expert_mean;  ///< planner's μᴱ at o_t: action × H · size; NaN reads as 0
+  nn::Batch<S, D.action> expert_std;   ///< planner's σᴱ at o_t: action × H · size; NaN reads as 1
 
+  /// Sets horizon = `h`, size = `n` and resizes every batch to match.
   void resize(int h, nn::Index n) {
     horizon = h;
     size = n;
@@ -50,26 +53,28 @@ struct TrainingBatch {
 };
 
 /// Losses of the model step (spec §3), already weighted by ρ^t and averaged.
+/// \tparam S scalar type
 template <typename S>
 struct ModelLosses {
-  S consistency = 0;
-  S reward = 0;
-  S value = 0;
+  S consistency = 0;  ///< mean squared error of z_{t+1} against ẑ_{t+1} = encoder(o_{t+1})
+  S reward = 0;       ///< cross-entropy of the reward logits against two-hot r_t
+  S value = 0;        ///< cross-entropy of each value member against two-hot y_t, mean over members
   S total = 0;  ///< c_cons · consistency + c_rew · reward + c_val · value
 };
 
 /// What one update reports.
+/// \tparam S scalar type
 template <typename S>
 struct UpdateInfo {
-  ModelLosses<S> model;
+  ModelLosses<S> model;    ///< losses of the model step
   S model_grad_norm = 0;   ///< before clipping
-  S policy_loss = 0;
+  S policy_loss = 0;       ///< imitation loss (spec §4); 0 when pretraining or skipped
   S policy_grad_norm = 0;  ///< before clipping
   S scale = 1;             ///< running KL scale after the update
   S policy_std = 0;        ///< mean σ of the policy over the batch
   S policy_entropy = 0;    ///< mean -log p of the policy samples
   S kl = 0;                ///< mean KL(π ‖ expert), unscaled
-  bool policy_updated = false;
+  bool policy_updated = false;  ///< the policy step was taken (finite loss and gradient)
   bool skipped = false;    ///< a non-finite loss or gradient: nothing was changed
 };
 
@@ -84,77 +89,105 @@ struct UpdateInfo {
 template <Dims D, typename S = float>
 class WorldModel {
  public:
-  using Scalar = S;
-  using Nets = Networks<D, S>;
-  using Encoder = typename Nets::Encoder;
-  using Dynamics = typename Nets::Dynamics;
-  using Reward = typename Nets::Reward;
-  using Value = typename Nets::Value;
-  using Policy = typename Nets::Policy;
-  using Index = nn::Index;
+  using Scalar = S;                          ///< the scalar type
+  using Nets = Networks<D, S>;               ///< the network types
+  using Encoder = typename Nets::Encoder;    ///< obs → latent
+  using Dynamics = typename Nets::Dynamics;  ///< [z, a] → next latent
+  using Reward = typename Nets::Reward;      ///< [z, a] → reward logits
+  using Value = typename Nets::Value;        ///< z → value logits (one ensemble member)
+  using Policy = typename Nets::Policy;      ///< z → (μ_raw, s_raw)
+  using Index = nn::Index;                   ///< sizes and column indices
+  /// A batch of `Rows` features × samples.
   template <int Rows>
   using Batch = nn::Batch<S, Rows>;
+  /// A writable view of a batch.
   template <int Rows>
   using Ref = nn::BatchRef<S, Rows>;
+  /// A read-only view of a batch.
   template <int Rows>
   using ConstRef = nn::ConstBatchRef<S, Rows>;
 
-  static constexpr Dims dims = D;
-  static constexpr int obs_dim = D.obs;
-  static constexpr int action_dim = D.action;
-  static constexpr int latent_dim = D.latent;
-  static constexpr int num_q = D.num_q;
-  static constexpr int num_bins = D.num_bins;
-  static constexpr int za_dim = D.latent + D.action;
+  static constexpr Dims dims = D;                     ///< the sizes
+  static constexpr int obs_dim = D.obs;               ///< observation size
+  static constexpr int action_dim = D.action;         ///< action size
+  static constexpr int latent_dim = D.latent;         ///< latent size
+  static constexpr int num_q = D.num_q;               ///< value-ensemble size
+  static constexpr int num_bins = D.num_bins;         ///< two-hot support points
+  static constexpr int za_dim = D.latent + D.action;  ///< rows of [z; a]
 
+  /// Start of the encoder's parameters in the model arena (in scalars).
   static constexpr Index encoder_offset = 0;
+  /// Start of the dynamics' parameters in the model arena.
   static constexpr Index dynamics_offset = Encoder::param_count;
+  /// Start of the reward net's parameters in the model arena.
   static constexpr Index reward_offset = dynamics_offset + Dynamics::param_count;
+  /// Start of value member 0 in the model arena; member q starts q · Value::param_count later.
   static constexpr Index value_offset = reward_offset + Reward::param_count;
+  /// Scalars in the model arena (and in its gradient arena).
   static constexpr Index model_param_count = value_offset + Index{num_q} * Value::param_count;
+  /// Scalars in the policy arena.
   static constexpr Index policy_param_count = Policy::param_count;
 
   /// Scratch of the inference calls, for at most `capacity` samples per call.
   struct Workspace {
-    typename Encoder::Workspace encoder;
-    typename Dynamics::Workspace dynamics;
-    typename Reward::Workspace reward;
-    typename Value::Workspace value;
-    typename Policy::Workspace policy;
-    Batch<za_dim> za;
-    Batch<num_bins> logits;
-    Batch<2 * D.action> policy_out;
-    Batch<1> member;
-    Index capacity = 0;
+    typename Encoder::Workspace encoder;    ///< encoder scratch
+    typename Dynamics::Workspace dynamics;  ///< dynamics scratch
+    typename Reward::Workspace reward;      ///< reward net scratch
+    typename Value::Workspace value;        ///< value net scratch (shared by the members)
+    typename Policy::Workspace policy;      ///< policy scratch
+    Batch<za_dim> za;                       ///< [z; a]: za_dim × capacity
+    Batch<num_bins> logits;                 ///< reward or value logits: num_bins × capacity
+    Batch<2 * D.action> policy_out;         ///< (μ_raw; s_raw): 2 · action × capacity
+    Batch<1> member;                        ///< one member's decoded value: 1 × capacity
+    Index capacity = 0;                     ///< most samples (columns) per call
   };
 
   /// Everything one update computed, kept for inspection (time-major columns).
   struct Trace {
-    // TD target (no gradient; td_horizon N > 1 keeps the first imagined step).
+    // TD target (no gradient). With td_horizon N > 1, the policy and reward-logit
+    // entries hold the first imagined step, td_reward and td_next_z the last one.
     Batch<latent_dim> true_zs;         ///< ẑ_0..ẑ_H = encoder(o_t)
     Batch<action_dim> td_policy_mean;  ///< tanh(μ_raw) at ẑ_t, t < H
-    Batch<action_dim> td_policy_std;
+    Batch<action_dim> td_policy_std;   ///< σ at ẑ_t, log σ squashed into config().log_std
     Batch<action_dim> td_action;       ///< clamp(μ + σ ε, -1, 1)
-    Batch<num_bins> td_reward_logits;
+    Batch<num_bins> td_reward_logits;  ///< reward logits at (ẑ_t, a) of the first imagined step
     Batch<1> td_reward;                ///< decoded r̂(ẑ_t, a)
     Batch<latent_dim> td_next_z;       ///< dynamics(ẑ_t, a)
-    std::array<Batch<num_bins>, num_q> td_target_logits;
-    Eigen::Matrix<S, num_q, Eigen::Dynamic> td_target_members;
+    std::array<Batch<num_bins>, num_q> td_target_logits;        ///< each target member's logits at z_N
+    Eigen::Matrix<S, num_q, Eigen::Dynamic> td_target_members;  ///< each target member's value at z_N
     Batch<1> td_target_value;          ///< mean of the target members used
     Batch<1> td_targets;               ///< y_t
     // Model step.
     Batch<latent_dim> zs;              ///< z_0 = encoder(o_0), z_{t+1} = dynamics(z_t, a_t)
     Batch<za_dim> za;                  ///< [z_t, a_t], t < H
-    std::vector<S> consistency_per_step;
-    Batch<1> reward_ce;
-    Eigen::Matrix<S, num_q, Eigen::Dynamic> value_ce;
+    std::vector<S> consistency_per_step;  ///< unweighted latent MSE of each step t < H
+    Batch<1> reward_ce;                ///< reward cross-entropy against r_t: 1 × H · size
+    Eigen::Matrix<S, num_q, Eigen::Dynamic> value_ce;  ///< value cross-entropy of each member against y_t
     // Policy step.
+    /// \var pi_mean
+    /// Policy mean tanh(μ_raw): action × H · size.
+    /// \var pi_log_std
+    /// Policy log σ, squashed into config().log_std.
+    /// \var pi_std
+    /// Policy σ.
+    /// \var kl_per_dim
+    /// KL(π ‖ expert) of each action dimension.
     Batch<action_dim> pi_mean, pi_log_std, pi_std, kl_per_dim;
+    /// \var log_prob
+    /// Gaussian log-density of the sample μ + σ ε: 1 × H · size.
+    /// \var scaled_entropy
+    /// Scaled entropy of log_prob (see bmpc::scaled_entropy).
+    /// \var kl
+    /// KL(π ‖ expert) averaged over action dimensions.
     Batch<1> log_prob, scaled_entropy, kl;
+    /// Unweighted policy loss of each step t < H: mean_b (KL / S - entropy_coef · scaled_entropy).
     std::vector<S> policy_per_step;
+    /// The running scale's last update (set when policy_forward updates the scale).
     typename RunningScale<S>::Step scale_step{};
   };
 
+  /// Validates `config` (throws ConfigError), allocates every arena and initialises
+  /// the parameters from a generator seeded with `seed`.
   explicit WorldModel(const ModelConfig& config = {}, std::uint64_t seed = 0)
       : config_((config.validate(), config)),
         two_hot_(config.vmin, config.vmax),
@@ -193,9 +226,13 @@ class WorldModel {
     scale_.set_value(static_cast<S>(scale_.options().initial));
   }
 
+  /// The validated configuration.
   const ModelConfig& config() const noexcept { return config_; }
+  /// The two-hot codec of rewards and values (support [vmin, vmax], symlog space).
   const TwoHot<num_bins>& two_hot() const noexcept { return two_hot_; }
+  /// The model's generator (initialisation, dropout, default update noise).
   Rng& rng() noexcept { return rng_; }
+  /// What the last update computed.
   const Trace& trace() const noexcept { return trace_; }
   /// Reward logits of the last model_forward at (z_t, a_t), t < H.
   const Batch<num_bins>& reward_logits() const noexcept { return tapes_.reward.output(); }
@@ -203,27 +240,43 @@ class WorldModel {
   const Batch<num_bins>& value_logits(int q) const noexcept { return tapes_.value[q].output(); }
   /// Policy outputs (μ_raw; s_raw) of the last policy_forward.
   const Batch<2 * D.action>& policy_outputs() const noexcept { return tapes_.policy.output(); }
+  /// The running scale S of the policy's KL term.
   RunningScale<S>& scale() noexcept { return scale_; }
+  /// The running scale S of the policy's KL term.
   const RunningScale<S>& scale() const noexcept { return scale_; }
 
   // ---------------------------------------------------------------- parameters
 
+  /// The model arena: encoder | dynamics | reward | value_0 … value_{q-1}.
   nn::Arena<S>& model_params() noexcept { return params_; }
+  /// The model arena: encoder | dynamics | reward | value_0 … value_{q-1}.
   const nn::Arena<S>& model_params() const noexcept { return params_; }
+  /// Gradients of the model arena, same layout.
   nn::Arena<S>& model_grads() noexcept { return grads_; }
+  /// The policy arena.
   nn::Arena<S>& policy_params() noexcept { return policy_params_; }
+  /// The policy arena.
   const nn::Arena<S>& policy_params() const noexcept { return policy_params_; }
+  /// Gradients of the policy arena.
   nn::Arena<S>& policy_grads() noexcept { return policy_grads_; }
+  /// The Polyak target of the value ensemble: num_q value blocks.
   nn::Arena<S>& target_value_params() noexcept { return target_value_; }
+  /// The Polyak target of the value ensemble: num_q value blocks.
   const nn::Arena<S>& target_value_params() const noexcept { return target_value_; }
+  /// Adam state of the encoder parameters (lr × enc_lr_scale).
   nn::AdamState<S>& encoder_adam() noexcept { return encoder_adam_; }
+  /// Adam state of the rest of the model arena (dynamics, reward, values).
   nn::AdamState<S>& rest_adam() noexcept { return rest_adam_; }
+  /// Adam state of the policy.
   nn::AdamState<S>& policy_adam() noexcept { return policy_adam_; }
 
+  /// Parameters of value member `q` (0 ≤ q < num_q) inside the model arena.
   S* value_params(int q) noexcept { return params_.data() + value_offset + q * Value::param_count; }
+  /// Parameters of value member `q` (0 ≤ q < num_q) inside the model arena.
   const S* value_params(int q) const noexcept {
     return params_.data() + value_offset + q * Value::param_count;
   }
+  /// Parameters of target member `q` (0 ≤ q < num_q).
   const S* target_params(int q) const noexcept {
     return target_value_.data() + q * Value::param_count;
   }
@@ -250,6 +303,7 @@ class WorldModel {
 
   // ---------------------------------------------------------------- inference
 
+  /// A Workspace for calls of at most `capacity` samples.
   Workspace make_workspace(Index capacity) const {
     Workspace ws;
     ws.capacity = capacity;

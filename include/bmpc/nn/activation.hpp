@@ -16,11 +16,15 @@ namespace bmpc::nn {
 
 /// \brief No activation (the last layer of the reward, value and policy nets).
 struct Identity {
+  /// Backward does not read the activation's input.
   static constexpr bool needs_input = false;
+  /// Any width is accepted: always true.
   template <int Width>
   static constexpr bool check_width() { return true; }
+  /// Leaves x unchanged.
   template <typename X>
   static void forward(X&& /*x*/) noexcept {}
+  /// Leaves the gradient unchanged.
   template <typename In, typename Out, typename D>
   static void backward(const In& /*in*/, const Out& /*out*/, D&& /*d*/) noexcept {}
 };
@@ -30,7 +34,9 @@ struct Identity {
 /// Uses tanh(log(1 + eˣ)) = n / (n + 2) with n = eˣ(eˣ + 2), exact up to rounding; for
 /// x > 20 that ratio is 1 in double precision, so eˣ is capped there to avoid inf / inf.
 struct Mish {
+  /// Backward reads the activation's input.
   static constexpr bool needs_input = true;
+  /// Any width is accepted: always true.
   template <int Width>
   static constexpr bool check_width() { return true; }
 
@@ -43,6 +49,7 @@ struct Mish {
     return n / (n + S(2));
   }
 
+  /// x ← mish(x), elementwise and in place.
   template <typename X>
   static void forward(X&& x) noexcept {
     using S = typename std::decay_t<X>::Scalar;
@@ -75,9 +82,10 @@ struct Mish {
 template <int Group>
 struct SimNorm {
   static_assert(Group > 0, "bmpc::nn::SimNorm<Group>: the group size must be positive");
-  static constexpr bool needs_input = false;
-  static constexpr int group = Group;
+  static constexpr bool needs_input = false;  ///< backward reads only the output
+  static constexpr int group = Group;         ///< features per softmax group
 
+  /// Fails to compile unless Width is a multiple of Group; true otherwise.
   template <int Width>
   static constexpr bool check_width() {
     static_assert(Width % Group == 0,
@@ -86,6 +94,7 @@ struct SimNorm {
     return true;
   }
 
+  /// Softmax over each group of Group consecutive features of every column, in place.
   template <typename X>
   static void forward(X&& x) noexcept {
     for (Index j = 0; j < x.cols(); ++j) {
@@ -113,25 +122,32 @@ struct SimNorm {
 };
 
 /// \brief A parameter-free layer applying `Act` to `Width` features.
+/// \tparam Act   Identity, Mish or SimNorm<G>
+/// \tparam Width features in and out
 template <typename Act, int Width>
 class Activation {
   static_assert(Width > 0, "bmpc::nn::Activation: the width must be positive");
   static_assert(Act::template check_width<Width>());
 
  public:
-  static constexpr int in_dim = Width;
-  static constexpr int out_dim = Width;
-  static constexpr Index param_count = 0;
+  static constexpr int in_dim = Width;     ///< input features
+  static constexpr int out_dim = Width;    ///< output features
+  static constexpr Index param_count = 0;  ///< no parameters
 
+  /// Visits nothing: the layer has no tensors.
   template <typename F>
   static void for_each_tensor(F&& /*f*/) {}
 
+  /// \brief Empty: backward needs only the layer's input and output.
+  /// \tparam S scalar type
   template <typename S>
   struct Tape {};
 
+  /// Does nothing: no parameters.
   template <typename S>
   void init(S* /*params*/, Rng& /*rng*/, bool /*is_last*/, const InitOptions& /*options*/) const {}
 
+  /// y = act(x); the parameters and the product-engine argument are ignored.
   template <typename S, typename Unused = std::nullptr_t>
   void forward(const S* /*params*/, ConstBatchRef<S, Width> x, BatchRef<S, Width> y,
                Unused /*gemm*/ = nullptr) const noexcept {
@@ -139,6 +155,7 @@ class Activation {
     Act::forward(y);
   }
 
+  /// Same as forward: nothing to record, no randomness.
   template <typename S>
   void forward_train(const S* params, ConstBatchRef<S, Width> x, BatchRef<S, Width> y,
                      Tape<S>& /*tape*/, Rng& /*rng*/) const {
@@ -156,8 +173,10 @@ class Activation {
   }
 };
 
+/// A Mish layer of `Width` features.
 template <int Width>
 using MishLayer = Activation<Mish, Width>;
+/// A SimNorm layer of `Width` features in groups of `Group`.
 template <int Width, int Group = 8>
 using SimNormLayer = Activation<SimNorm<Group>, Width>;
 

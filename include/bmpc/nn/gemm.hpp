@@ -17,6 +17,7 @@ namespace bmpc::nn {
 /// Default-constructed, it falls back to Eigen's product (which allocates). Sized with
 /// reserve(), products up to max_rows × max_cols with inner size up to max_depth use
 /// the preallocated packing buffers and allocate nothing. Not thread-safe: one per thread.
+/// \tparam S scalar type
 template <typename S>
 class Gemm {
   // Eigen 3.4's blocking space: the packing buffers and the cache block sizes.
@@ -28,8 +29,10 @@ class Gemm {
 
  public:
   Gemm() = default;
+  /// Constructs and calls reserve(max_rows, max_cols, max_depth).
   Gemm(Index max_rows, Index max_cols, Index max_depth) { reserve(max_rows, max_cols, max_depth); }
 
+  /// Allocates packing buffers for products up to max_rows × max_cols, inner size ≤ max_depth.
   void reserve(Index max_rows, Index max_cols, Index max_depth) {
     blocking_ = std::make_unique<Blocking>(max_rows, max_cols, max_depth, 1, true);
     blocking_->allocateAll();
@@ -37,6 +40,7 @@ class Gemm {
     max_cols_ = max_cols;
     max_depth_ = max_depth;
   }
+  /// Whether reserve() was called; if not, every product falls back to Eigen's.
   bool reserved() const noexcept { return blocking_ != nullptr; }
 
   /// y += W x. W: m × k (any column-major dense object with unit inner stride),

@@ -13,6 +13,7 @@
 
 namespace bmpc::nn {
 
+/// How Linear weights and biases are drawn.
 enum class InitScheme {
   truncated_normal,  ///< weight ~ N(0, std²) cut to [-bound, bound], bias 0 (the default)
   torch_default,     ///< weight and bias ~ U(±1/√fan_in), PyTorch's nn.Linear default
@@ -25,12 +26,14 @@ enum class LastLayer {
   zero_weight,  ///< weight 0, bias as initialised (the reference code's value nets)
 };
 
+/// \brief How a network's parameters are initialised (see init_linear).
 struct InitOptions {
-  InitScheme scheme = InitScheme::truncated_normal;
+  InitScheme scheme = InitScheme::truncated_normal;  ///< how weights and biases are drawn
   double std = 0.02;    ///< standard deviation of the truncated normal
   double bound = 2.0;   ///< absolute truncation bound, as trunc_normal_(a=-2, b=2)
-  LastLayer last_layer = LastLayer::keep;
+  LastLayer last_layer = LastLayer::keep;  ///< what happens to the network's last Linear layer
 
+  /// Throws ConfigError unless std and bound are positive.
   void validate() const {
     if (!(std > 0.0) || !(bound > 0.0)) {
       throw ConfigError("InitOptions: std and bound must be positive");

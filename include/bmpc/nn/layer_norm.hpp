@@ -16,30 +16,34 @@ namespace bmpc::nn {
 /// \brief Layer normalisation: y = g ⊙ (x - mean) / sqrt(var + eps) + b per column.
 ///
 /// Parameters in the arena: `ln.weight` (the gain g, Width), then `ln.bias` (Width).
+/// \tparam Width features per sample
 template <int Width>
 class LayerNorm {
   static_assert(Width > 0, "bmpc::nn::LayerNorm<Width>: the width must be positive");
 
  public:
-  static constexpr int in_dim = Width;
-  static constexpr int out_dim = Width;
-  static constexpr Index param_count = 2 * Index{Width};
+  static constexpr int in_dim = Width;                    ///< input features
+  static constexpr int out_dim = Width;                   ///< output features
+  static constexpr Index param_count = 2 * Index{Width};  ///< gain and bias, Width each
 
   double eps = 1e-5;  ///< added to the variance, as PyTorch's default
 
+  /// Calls f(name, offset, rows, cols) for `ln.weight` and `ln.bias` (Width × 1 each).
   template <typename F>
   static void for_each_tensor(F&& f) {
     f("ln.weight", Index{0}, Index{Width}, Index{1});
     f("ln.bias", Index{Width}, Index{Width}, Index{1});
   }
 
-  /// What backward needs: the normalised input and 1 / sqrt(var + eps) per sample.
+  /// \brief What backward needs: the normalised input and 1 / sqrt(var + eps) per sample.
+  /// \tparam S scalar type
   template <typename S>
   struct Tape {
-    Batch<S, Width> xhat;
-    Eigen::Matrix<S, 1, Eigen::Dynamic> rstd;
+    Batch<S, Width> xhat;                      ///< normalised input, Width × n
+    Eigen::Matrix<S, 1, Eigen::Dynamic> rstd;  ///< 1 / sqrt(var + eps), 1 × n
   };
 
+  /// Sets the gain to 1 and the bias to 0.
   template <typename S>
   void init(S* params, Rng& /*rng*/, bool /*is_last*/, const InitOptions& /*options*/) const {
     for (Index i = 0; i < Width; ++i) {
@@ -86,6 +90,7 @@ class LayerNorm {
     }
   }
 
+  /// y = LayerNorm(x); the product-engine argument is ignored.
   template <typename S, typename Unused = std::nullptr_t>
   void forward(const S* params, ConstBatchRef<S, Width> x, BatchRef<S, Width> y,
                Unused /*gemm*/ = nullptr) const noexcept {
@@ -93,6 +98,7 @@ class LayerNorm {
     normalize<S>(params, y, nullptr);
   }
 
+  /// y = LayerNorm(x), keeping in `tape` what backward needs.
   template <typename S>
   void forward_train(const S* params, ConstBatchRef<S, Width> x, BatchRef<S, Width> y,
                      Tape<S>& tape, Rng& /*rng*/) const {
@@ -102,6 +108,7 @@ class LayerNorm {
     normalize<S>(params, y, &tape);
   }
 
+  /// Backward of forward_train: dg and db accumulated into `grads`, dL/dx into `*dx` if set.
   template <typename S>
   void backward(const S* params, ConstBatchRef<S, Width> /*x*/, ConstBatchRef<S, Width> /*y*/,
                 Tape<S>& tape, ConstBatchRef<S, Width> dy, S* grads,

@@ -22,29 +22,35 @@ class Linear {
   static_assert(In > 0 && Out > 0, "bmpc::nn::Linear<In, Out>: widths must be positive");
 
  public:
-  static constexpr int in_dim = In;
-  static constexpr int out_dim = Out;
-  static constexpr Index weight_count = Index{In} * Out;
-  static constexpr Index param_count = weight_count + Out;
+  static constexpr int in_dim = In;                         ///< input features
+  static constexpr int out_dim = Out;                       ///< output features
+  static constexpr Index weight_count = Index{In} * Out;    ///< weight scalars, Out · In
+  static constexpr Index param_count = weight_count + Out;  ///< weight and bias scalars
 
+  /// Calls f(name, offset, rows, cols) for `linear.weight` (Out × In) and `linear.bias`.
   template <typename F>
   static void for_each_tensor(F&& f) {
     f("linear.weight", Index{0}, Index{Out}, Index{In});
     f("linear.bias", weight_count, Index{Out}, Index{1});
   }
 
+  /// \brief Empty: backward needs only the layer's input.
+  /// \tparam S scalar type
   template <typename S>
   struct Tape {};
 
+  /// The weight W as an Out × In map of `params`.
   template <typename S>
   static auto weight(const S* params) {
     return Eigen::Map<const Eigen::Matrix<S, Out, In>>(params);
   }
+  /// The bias b as an Out × 1 map of `params + weight_count`.
   template <typename S>
   static auto bias(const S* params) {
     return Eigen::Map<const Eigen::Matrix<S, Out, 1>>(params + weight_count);
   }
 
+  /// Initialises W and b with init_linear; `is_last`: the network's last layer.
   template <typename S>
   void init(S* params, Rng& rng, bool is_last, const InitOptions& options) const {
     init_linear(params, params + weight_count, In, Out, rng, is_last, options);
@@ -62,6 +68,7 @@ class Linear {
     }
   }
 
+  /// Same as forward: nothing to record, no randomness.
   template <typename S>
   void forward_train(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
                      Tape<S>& /*tape*/, Rng& /*rng*/) const {

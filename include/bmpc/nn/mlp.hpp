@@ -27,9 +27,10 @@ struct WidthsChain {
   static_assert(Layer::out_dim == Next::in_dim,
                 "bmpc::nn::Mlp: consecutive layers do not chain: a layer's out_dim must "
                 "equal the next layer's in_dim (see the two layer types below)");
-  static constexpr bool value = true;
+  static constexpr bool value = true;  ///< true; the static_assert fires first when widths differ
 };
 
+/// True when each pair of adjacent layers in `Tuple` chains; fails to compile otherwise.
 template <typename Tuple, std::size_t... I>
 constexpr bool widths_chain(std::index_sequence<I...>) {
   return (WidthsChain<std::tuple_element_t<I, Tuple>, std::tuple_element_t<I + 1, Tuple>>::value &&
@@ -54,16 +55,19 @@ class Mlp {
       std::make_index_sequence<sizeof...(Layers) - 1>{}));
 
  public:
+  /// The scalar type S.
   using Scalar = S;
+  /// Number of layers.
   static constexpr std::size_t num_layers = sizeof...(Layers);
+  /// The type of layer I.
   template <std::size_t I>
   using LayerAt = std::tuple_element_t<I, LayerTuple>;
 
   /// widths[0] is the input width, widths[i + 1] the output width of layer i.
   static constexpr std::array<int, num_layers + 1> widths{LayerAt<0>::in_dim,
                                                           Layers::out_dim...};
-  static constexpr int in_dim = widths.front();
-  static constexpr int out_dim = widths.back();
+  static constexpr int in_dim = widths.front();  ///< input features of the first layer
+  static constexpr int out_dim = widths.back();  ///< output features of the last layer
 
   /// offsets[i]: where layer i's parameters start in the arena.
   static constexpr std::array<Index, num_layers> offsets = [] {
@@ -76,6 +80,7 @@ class Mlp {
     }
     return out;
   }();
+  /// Scalars of all layers' parameters: the arena size.
   static constexpr Index param_count = (Index{0} + ... + Layers::param_count);
 
   /// The widest input or output of any layer: sizes the product buffers.
@@ -99,16 +104,22 @@ class Mlp {
  public:
   /// Scratch for the inference forward, sized once for at most `capacity` samples.
   struct Workspace {
+    /// \var ping
+    /// \brief outputs of layers 0, 2, 4, … but the last (max_hidden_width · capacity scalars)
+    /// \var pong
+    /// \brief outputs of layers 1, 3, 5, … but the last (same size)
     Arena<S> ping, pong;
     Gemm<S> gemm;  ///< packing buffers for the largest product of this network
-    Index capacity = 0;
+    Index capacity = 0;  ///< the most samples one forward may take
   };
 
   /// What a training forward keeps for backward: every activation and each layer's tape.
   struct Tape {
+    /// Activations: acts[0] the input, acts[i + 1] the output of layer i.
     decltype(acts_type(std::make_index_sequence<num_layers + 1>{})) acts;
+    /// Backward scratch: grads[i] = dL/d acts[i] for 0 < i < num_layers.
     decltype(acts_type(std::make_index_sequence<num_layers + 1>{})) grads;
-    std::tuple<typename Layers::template Tape<S>...> layers;
+    std::tuple<typename Layers::template Tape<S>...> layers;  ///< each layer's own tape
 
     /// The output of the last training forward.
     const Batch<S, out_dim>& output() const { return std::get<num_layers>(acts); }
@@ -118,8 +129,10 @@ class Mlp {
 
   Mlp() = default;
 
+  /// Layer I (e.g. to set its dropout).
   template <std::size_t I>
   LayerAt<I>& layer() noexcept { return std::get<I>(layers_); }
+  /// Layer I.
   template <std::size_t I>
   const LayerAt<I>& layer() const noexcept { return std::get<I>(layers_); }
 
@@ -129,6 +142,7 @@ class Mlp {
     visit_tensors(f, std::make_index_sequence<num_layers>{});
   }
 
+  /// Every parameter tensor, in arena order (see for_each_tensor).
   static std::vector<TensorInfo> tensors() {
     std::vector<TensorInfo> out;
     for_each_tensor([&](const TensorInfo& t) { out.push_back(t); });
@@ -144,6 +158,7 @@ class Mlp {
     init_layers(params, rng, options, std::make_index_sequence<num_layers>{});
   }
 
+  /// A workspace for inference forwards of up to `capacity` samples (allocates).
   Workspace make_workspace(Index capacity) const {
     Workspace ws;
     ws.capacity = capacity;

@@ -28,13 +28,18 @@ class NormedLinear {
   static_assert(Act::template check_width<Out>());
 
  public:
+  /// The activation type Act.
   using Activation = Act;
-  static constexpr int in_dim = In;
-  static constexpr int out_dim = Out;
+  static constexpr int in_dim = In;    ///< input features
+  static constexpr int out_dim = Out;  ///< output features
+
+  /// Where the LayerNorm parameters start, after the Linear ones.
   static constexpr Index ln_offset = Linear<In, Out>::param_count;
+  /// Linear and LayerNorm parameter scalars.
   static constexpr Index param_count = ln_offset + LayerNorm<Out>::param_count;
 
   NormedLinear() = default;
+  /// With dropout probability `dropout`; throws ConfigError unless it is in [0, 1).
   explicit NormedLinear(double dropout) { set_dropout(dropout); }
 
   /// Sets the dropout probability p ∈ [0, 1).
@@ -42,8 +47,10 @@ class NormedLinear {
     if (!(p >= 0.0 && p < 1.0)) throw ConfigError("NormedLinear: dropout must be in [0, 1)");
     dropout_ = p;
   }
+  /// The dropout probability p.
   double dropout() const noexcept { return dropout_; }
 
+  /// Calls f(name, offset, rows, cols) for the Linear tensors, then the LayerNorm ones.
   template <typename F>
   static void for_each_tensor(F&& f) {
     Linear<In, Out>::for_each_tensor(f);
@@ -53,20 +60,24 @@ class NormedLinear {
         });
   }
 
+  /// \brief What backward needs of one training forward.
+  /// \tparam S scalar type
   template <typename S>
   struct Tape {
-    typename LayerNorm<Out>::template Tape<S> ln;
+    typename LayerNorm<Out>::template Tape<S> ln;  ///< the LayerNorm's tape
     Batch<S, Out> mask;  ///< dropout mask, scaled by 1 / (1 - p); empty without dropout
     Batch<S, Out> pre;   ///< activation input, kept only when Act needs it
     Batch<S, Out> d;     ///< backward scratch
   };
 
+  /// Initialises the Linear (`is_last`: the network's last layer) and the LayerNorm.
   template <typename S>
   void init(S* params, Rng& rng, bool is_last, const InitOptions& options) const {
     linear_.init(params, rng, is_last, options);
     norm_.init(params + ln_offset, rng, is_last, options);
   }
 
+  /// Inference forward, without dropout; with a reserved `gemm`, allocates nothing.
   template <typename S>
   void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
                Gemm<S>* gemm = nullptr) const noexcept {
@@ -75,6 +86,7 @@ class NormedLinear {
     Act::forward(y);
   }
 
+  /// Training forward: dropout drawn from `rng`, and what backward needs kept in `tape`.
   template <typename S>
   void forward_train(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
                      Tape<S>& tape, Rng& rng) const {
@@ -97,6 +109,7 @@ class NormedLinear {
     Act::forward(y);
   }
 
+  /// Backward of forward_train: dL/dθ accumulated into `grads`, dL/dx into `*dx` if set.
   template <typename S>
   void backward(const S* params, ConstBatchRef<S, In> x, ConstBatchRef<S, Out> y,
                 Tape<S>& tape, ConstBatchRef<S, Out> dy, S* grads,

@@ -14,19 +14,22 @@
 
 namespace bmpc::nn {
 
+/// A writable view of an arena or of a segment of one.
 template <typename S>
 using ArenaRef = Eigen::Ref<Arena<S>>;
+/// A read-only view of an arena or of a segment of one.
 template <typename S>
 using ConstArenaRef = Eigen::Ref<const Arena<S>>;
 
 /// \brief Adam hyperparameters (Kingma and Ba, 2015), PyTorch's update form, no weight
 /// decay. Spec §3: lr 3e-4, β = (0.9, 0.999), eps 1e-8 (1e-5 for the policy).
 struct AdamConfig {
-  double lr = 3e-4;
-  double beta1 = 0.9;
-  double beta2 = 0.999;
-  double eps = 1e-8;
+  double lr = 3e-4;      ///< learning rate
+  double beta1 = 0.9;    ///< β₁, decay of the first moment
+  double beta2 = 0.999;  ///< β₂, decay of the second moment
+  double eps = 1e-8;     ///< added to the bias-corrected √v
 
+  /// Throws ConfigError unless lr is finite and ≥ 0, β₁ and β₂ are in [0, 1) and eps > 0.
   void validate() const {
     if (!(lr >= 0.0) || !std::isfinite(lr)) throw ConfigError("AdamConfig: lr must be finite and >= 0");
     if (!(beta1 >= 0.0 && beta1 < 1.0)) throw ConfigError("AdamConfig: beta1 must be in [0, 1)");
@@ -37,15 +40,19 @@ struct AdamConfig {
 
 /// \brief Adam's state for one parameter group: the moments, in the group's layout, and
 /// the step count. Groups with their own lr / eps each have an AdamConfig and an AdamState.
+/// \tparam S scalar type
 template <typename S>
 struct AdamState {
   Arena<S> exp_avg;     ///< first moment m
   Arena<S> exp_avg_sq;  ///< second moment v
-  long step = 0;
+  long step = 0;        ///< steps taken, t
 
+  /// Zero moments for `size` parameters, step 0.
   explicit AdamState(Index size = 0)
       : exp_avg(Arena<S>::Zero(size)), exp_avg_sq(Arena<S>::Zero(size)) {}
+  /// Number of parameters in the group.
   Index size() const { return exp_avg.size(); }
+  /// Zeroes the moments and the step count.
   void reset() {
     exp_avg.setZero();
     exp_avg_sq.setZero();

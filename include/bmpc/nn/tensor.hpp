@@ -8,6 +8,7 @@
 
 namespace bmpc::nn {
 
+/// Signed index and size type of batches and arenas (Eigen::Index).
 using Index = Eigen::Index;
 
 /// A batch: `Rows` features × one column per sample (column-major, samples contiguous).
@@ -32,9 +33,9 @@ using Arena = Eigen::Matrix<S, Eigen::Dynamic, 1>;
 struct TensorInfo {
   std::string name;  ///< e.g. "layer0.linear.weight"
   Index offset;      ///< first scalar inside the arena
-  Index rows;
-  Index cols;
-  Index size() const { return rows * cols; }
+  Index rows;        ///< rows (out features for a Linear weight)
+  Index cols;        ///< columns (in features for a Linear weight, 1 for a vector)
+  Index size() const { return rows * cols; }  ///< number of scalars, rows · cols
 };
 
 }  // namespace bmpc::nn

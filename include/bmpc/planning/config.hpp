@@ -18,8 +18,8 @@ struct MppiConfig {
   int num_pi_trajs = 24;     ///< of which sampled from the policy prior
   int num_elites = 64;       ///< best sequences that form the new distribution
   double temperature = 0.5;  ///< w = exp(temperature · (G - max G))
-  double min_std = 0.05;
-  double max_std = 2.0;
+  double min_std = 0.05;     ///< least σ of the sampling distribution
+  double max_std = 2.0;      ///< largest σ, and the σ every plan starts from
   double discount = 0.99;    ///< γ of the value estimate
   int threads = 1;           ///< worker threads over samples (1: plan on the caller's thread)
   int chunk_columns = 256;   ///< samples per model call: keeps activations in cache
@@ -29,6 +29,7 @@ struct MppiConfig {
   /// Iterations for an action size: +2 when action_dim >= 20 (spec §2).
   int iterations_for(int action_dim) const { return iterations + (action_dim >= 20 ? 2 : 0); }
 
+  /// Throws ConfigError naming the first invalid hyperparameter.
   void validate() const {
     auto fail = [](const std::string& what) { throw ConfigError("MppiConfig: " + what); };
     if (horizon < 1) fail("horizon must be at least 1");

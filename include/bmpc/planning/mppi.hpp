@@ -50,12 +50,17 @@ int gumbel_argmax(const S* weights, int n, Rng& rng) noexcept {
 template <PlanningModel M>
 class Mppi {
  public:
+  /// The model's scalar type.
   using S = typename M::Scalar;
+  /// Index and size type (nn::Index).
   using Index = nn::Index;
-  static constexpr int obs_dim = M::obs_dim;
-  static constexpr int action_dim = M::action_dim;
-  static constexpr int latent_dim = M::latent_dim;
+  static constexpr int obs_dim = M::obs_dim;        ///< observation size of the model
+  static constexpr int action_dim = M::action_dim;  ///< action size of the model
+  static constexpr int latent_dim = M::latent_dim;  ///< latent size of the model
+
+  /// One action, action_dim × 1.
   using Action = Eigen::Matrix<S, action_dim, 1>;
+  /// A batch of `Rows` features × samples.
   template <int Rows>
   using Batch = nn::Batch<S, Rows>;
 
@@ -67,6 +72,10 @@ class Mppi {
     S value = 0;    ///< G*: that elite's estimated return
   };
 
+  /// Validates `config` and allocates everything for up to `max_observations` observations
+  /// per plan (workspaces from `model`); `seed` seeds the planner's generator, and jumps
+  /// of it give each thread's. Throws ConfigError on an invalid configuration or
+  /// max_observations < 1.
   Mppi(const M& model, const MppiConfig& config, Index max_observations = 1,
        std::uint64_t seed = 0)
       : config_((config.validate(), config)),
@@ -106,8 +115,11 @@ class Mppi {
     warm_mean_ = Batch<action_dim>::Zero(action_dim, horizon_);
   }
 
+  /// The configuration given at construction.
   const MppiConfig& config() const noexcept { return config_; }
+  /// MPPI iterations per plan, MppiConfig::iterations_for(action_dim).
   int iterations() const noexcept { return iterations_; }
+  /// Threads planning runs on, the caller's included.
   int threads() const noexcept { return pool_.size(); }
 
   /// Plans for one observation (obs_dim × 1) and returns the action to apply.
@@ -164,6 +176,7 @@ class Mppi {
     for (const auto& w : workers_) out.push_back(w.rng.state());
     return out;
   }
+  /// Restores rng_states(); throws SizeError unless there are threads() + 1 states.
   void set_rng_states(const std::vector<Rng::State>& states) {
     check_size("Mppi::set_rng_states: states", static_cast<long>(workers_.size()) + 1,
                static_cast<long>(states.size()));
@@ -173,6 +186,7 @@ class Mppi {
 
   /// The mean kept for the next warm start (action_dim × horizon).
   const Batch<action_dim>& warm_start() const noexcept { return warm_mean_; }
+  /// Whether a warm start is kept (after a plan() or set_warm_start(), until reset()).
   bool has_warm_start() const noexcept { return has_warm_start_; }
 
   // Inspection of the last plan (tests, diagnostics).
@@ -181,11 +195,13 @@ class Mppi {
   const Batch<action_dim>& candidates(int t) const noexcept { return actions_[static_cast<std::size_t>(t)]; }
   /// Estimated return of every candidate of the last iteration.
   const Batch<1>& returns() const noexcept { return returns_; }
-  /// Final μ and σ of observation o (action_dim × horizon).
+  /// Final μ of observation o (action_dim × horizon).
   auto final_mean(Index o) const noexcept { return mean_.middleCols(o * horizon_, horizon_); }
+  /// Final σ of observation o (action_dim × horizon).
   auto final_std(Index o) const noexcept { return std_.middleCols(o * horizon_, horizon_); }
-  /// Elite sample indices (within the observation's samples) and their normalised weights.
+  /// Sample indices of observation o, within its samples; the first num_elites are the elites.
   const int* elite_indices(Index o) const noexcept { return elite_index_.data() + o * samples_; }
+  /// Normalised weights of observation o's elites, in the order of elite_indices(o).
   const S* elite_weights(Index o) const noexcept { return elite_weight_.data() + o * elites_; }
 
  private:

@@ -14,6 +14,7 @@
 
 namespace bmpc {
 
+/// \brief A fixed pool of threads for fork-join loops (see thread_pool.hpp); not copyable.
 class ThreadPool {
  public:
   /// `threads` participants in total: the caller plus threads - 1 workers.
@@ -33,6 +34,7 @@ class ThreadPool {
     for (auto& w : workers_) w.join();
   }
 
+  /// Participants in run(): the caller plus the worker threads.
   int size() const noexcept { return static_cast<int>(workers_.size()) + 1; }
 
   /// Calls f(k) for k = 0 .. size() - 1 in parallel; f must not throw.
