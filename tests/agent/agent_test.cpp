@@ -158,6 +158,25 @@ TEST_CASE("checkpoints: round trip, wrong sizes, truncation, corruption", "[agen
     CHECK(fresh.buffer().num_episodes() == 0);
   };
 
+  SECTION("a run of another length: the buffer moves into the new capacity") {
+    TestAgent longer(light_config(), 5000);
+    REQUIRE(longer.buffer().capacity() != agent.buffer().capacity());
+    load_checkpoint(longer, file);
+    CHECK(longer.buffer().num_episodes() == 3);
+    CHECK(longer.buffer().size() == agent.buffer().size());
+    const auto& span = longer.buffer().episodes().back();
+    const auto& old_span = agent.buffer().episodes().back();
+    CHECK(longer.buffer().observation(span.start + 7) == agent.buffer().observation(old_span.start + 7));
+    TestAgent same(light_config(), 2000);
+    load_checkpoint(same, file);
+    CHECK(longer.model().model_params() == same.model().model_params());
+    TestAgent shorter(light_config(), 60);  // room for one episode: the newest is kept
+    load_checkpoint(shorter, file);
+    CHECK(shorter.buffer().num_episodes() == 1);
+    // The one kept is the newest: its reset observation is the last stored episode's.
+    CHECK(shorter.buffer().observation(shorter.buffer().episodes().front().start) ==
+          agent.buffer().observation(old_span.start));
+  }
   SECTION("other sizes") {
     Agent<PointMass, Dims{.obs = 4, .action = 2, .latent = 24, .mlp = 32, .enc = 16}> other(light_config(), 2000);
     save_checkpoint(other, dir / "other.bin");

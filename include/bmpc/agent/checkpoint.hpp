@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <cstring>
 #include <filesystem>
+#include <optional>
 #include <vector>
 
 #include "bmpc/agent/agent.hpp"
@@ -24,6 +25,11 @@ struct RunState {
 };
 
 namespace detail {
+// Records one training window needs.
+template <typename AgentT>
+nn::Index window_of(const AgentT& agent) {
+  return agent.config().model.horizon + 1;
+}
 template <typename S>
 void put_arena(io::CheckpointWriter& w, const std::string& name, const nn::Arena<S>& a) {
   w.add_values(name, a.data(), static_cast<std::size_t>(a.size()));
@@ -84,7 +90,9 @@ void save_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path, co
 
 /// Loads a checkpoint into the agent and returns the run position. Throws
 /// CheckpointError (naming the file and the reason) for a missing, truncated, corrupt
-/// or mismatched file, in which case the agent is left exactly as it was.
+/// or mismatched file, in which case the agent is left exactly as it was. A replay
+/// buffer of another capacity (a run of another length) is moved into this agent's,
+/// oldest episodes first.
 template <typename Env, Dims D>
 RunState load_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path) {
   using Model = typename Agent<Env, D>::Model;
@@ -133,34 +141,42 @@ RunState load_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path
   auto& buffer = agent.buffer();
   const bool with_buffer = r.has("buffer.state");
   typename Agent<Env, D>::Buffer::State buffer_state;
-  std::vector<std::pair<float*, std::string_view>> blocks;
+  std::optional<typename Agent<Env, D>::Buffer> stored;
   if (with_buffer) {
     const std::size_t book_size = r.size_of("buffer.state") / sizeof(std::int64_t);
     if (book_size < 4 || (book_size - 4) % 3 != 0) r.fail("malformed section 'buffer.state'");
     std::vector<std::int64_t> book(book_size);
     r.read_values("buffer.state", book.data(), book_size);
-    if (book[0] != buffer.capacity()) {
-      r.fail("its replay buffer holds " + std::to_string(book[0]) + " records, this agent's holds " +
-             std::to_string(buffer.capacity()));
-    }
+    if (book[0] < detail::window_of(agent)) r.fail("its replay buffer capacity is invalid");
     buffer_state.head = book[1];
     buffer_state.used = book[2];
     buffer_state.next_id = static_cast<std::uint64_t>(book[3]);
     nn::Index total = 0;
     for (std::size_t i = 4; i < book_size; i += 3) {
       const nn::Index start = book[i], length = book[i + 1];
-      if (start < 0 || start >= buffer.capacity() || length < 1 || length > buffer.capacity()) {
+      if (start < 0 || start >= book[0] || length < 1 || length > book[0]) {
         r.fail("the replay buffer's episode table is inconsistent");
       }
       total += length;
       buffer_state.episodes.push_back({start, length, static_cast<std::uint64_t>(book[i + 2])});
     }
-    if (total != buffer_state.used || buffer_state.head < 0 || buffer_state.head >= buffer.capacity()) {
+    if (total != buffer_state.used || total > book[0] || buffer_state.head < 0 || buffer_state.head >= book[0]) {
       r.fail("the replay buffer's episode table is inconsistent");
     }
-    buffer.for_each_block([&](const char* name, float* data, nn::Index n) {
-      blocks.emplace_back(data, r.section(std::string("buffer.") + name, static_cast<std::size_t>(n) * sizeof(float)));
+    // The stored ring, at its own capacity; moved into the agent's below.
+    stored.emplace(book[0]);
+    stored->for_each_block([&](const char* name, float* data, nn::Index n) {
+      const auto bytes = r.section(std::string("buffer.") + name, static_cast<std::size_t>(n) * sizeof(float));
+      std::memcpy(data, bytes.data(), bytes.size());
     });
+    stored->set_state(buffer_state);
+    if (stored->capacity() != buffer.capacity()) {
+      // Another run length: refill a ring of this agent's capacity, oldest episodes first
+      // (evicted as usual when it is smaller).
+      typename Agent<Env, D>::Buffer resized(buffer.capacity());
+      for (const auto& span : stored->episodes()) resized.add(stored->episode(span));
+      stored.emplace(std::move(resized));
+    }
   }
 
   // Everything is valid: apply.
@@ -193,10 +209,7 @@ RunState load_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path
   agent.planner().reset();
   if (has_warm != 0) agent.planner().set_warm_start(warm);
   agent.set_counters(counters[0], counters[1], counters[2], counters[3]);
-  if (with_buffer) {
-    for (auto& [data, bytes] : blocks) std::memcpy(data, bytes.data(), bytes.size());
-    buffer.set_state(buffer_state);
-  }
+  if (stored) buffer = std::move(*stored);
   return RunState{runs[0], runs[1], runs[2], runs[3]};
 }
 

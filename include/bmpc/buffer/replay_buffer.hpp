@@ -191,6 +191,17 @@ class ReplayBuffer {
     }
   }
 
+  /// A copy of one stored episode (its records in order).
+  Episode<ObsDim, ActionDim> episode(const Span& span) const {
+    Episode<ObsDim, ActionDim> e;
+    e.begin(obs_.col(span.start));
+    for (Index i = 1; i < span.length; ++i) {
+      const Index r = (span.start + i) % capacity_;
+      e.append(obs_.col(r), action_.col(r), reward_(0, r), mean_.col(r), std_.col(r), value_(0, r));
+    }
+    return e;
+  }
+
   /// Replaces the expert stored at ring position `record` (reanalysis write-back).
   void write_expert(Index record, const Eigen::Ref<const Eigen::Matrix<float, ActionDim, 1>>& mean,
                     const Eigen::Ref<const Eigen::Matrix<float, ActionDim, 1>>& std, float value) {
