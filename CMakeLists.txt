@@ -54,11 +54,12 @@ if(BMPC_INSTALL)
 endif()
 
 # Programs built here (tests, examples, benchmarks): GCC 12 reports known false
-# positives from inside Eigen's inlined kernels (a 1-row assignment and the
-# matrix-vector loop); those two warnings are switched off.
+# positives from inside Eigen's inlined kernels (a 1-row assignment, the matrix-vector
+# loop) and from its own AVX-512 intrinsics header (`__Y = __Y`); those three warnings
+# are switched off.
 add_library(bmpc_build_options INTERFACE)
 target_compile_options(bmpc_build_options INTERFACE
-  $<$<CXX_COMPILER_ID:GNU>:-Wno-stringop-overflow -Wno-aggressive-loop-optimizations>)
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-stringop-overflow -Wno-aggressive-loop-optimizations -Wno-maybe-uninitialized>)
 # They run where they are built: use the whole instruction set (AVX-512 here is 4x SSE2).
 if(BMPC_NATIVE)
   target_compile_options(bmpc_build_options INTERFACE -O3 -march=native)

@@ -266,24 +266,33 @@ TEST_CASE("a stopped and resumed run continues exactly as an uninterrupted one",
 }
 
 namespace {
-// Point mass whose observation turns NaN at a given step.
+// Point mass whose observation (or reward) turns non-finite at a given step.
 struct Faulty : PointMass {
   int fault_at = 30, steps = 0;
+  bool bad_reward = false;
   Observation<4> reset(std::uint64_t seed) {
     steps = 0;
     return PointMass::reset(seed);
   }
   StepResult<4> step(const ActionVector<2>& a) {
     auto r = PointMass::step(a);
-    if (++steps == fault_at) r.observation(1) = std::numeric_limits<float>::quiet_NaN();
+    if (++steps == fault_at) {
+      if (bad_reward) {
+        r.reward = std::numeric_limits<double>::infinity();
+      } else {
+        r.observation(1) = std::numeric_limits<float>::quiet_NaN();
+      }
+    }
     return r;
   }
 };
 }  // namespace
 
-TEST_CASE("a non-finite observation from the environment names the step", "[agent]") {
+TEST_CASE("a non-finite observation or reward from the environment names the step", "[agent]") {
+  const bool bad_reward = GENERATE(false, true);
   Agent<Faulty, kDims> agent(light_config(), 500);
   Faulty env;
+  env.bad_reward = bad_reward;
   TrainerConfig run;
   run.total_steps = 500;
   run.eval_episodes = 0;
@@ -293,6 +302,7 @@ TEST_CASE("a non-finite observation from the environment names the step", "[agen
     trainer.run();
     FAIL("no error");
   } catch (const NumericError& e) {
-    CHECK_THAT(e.what(), Catch::Matchers::Contains("non-finite observation at step 29"));
+    CHECK_THAT(e.what(), Catch::Matchers::Contains(bad_reward ? "non-finite reward at step 29"
+                                                              : "non-finite observation at step 29"));
   }
 }
