@@ -55,11 +55,12 @@ endif()
 
 # Programs built here (tests, examples, benchmarks): GCC 12 reports known false
 # positives from inside Eigen's inlined kernels (a 1-row assignment, the matrix-vector
-# loop) and from its own AVX-512 intrinsics header (`__Y = __Y`); those three warnings
-# are switched off.
+# loop) and from its own AVX-512 intrinsics header (`__Y = __Y`, GCC bug 105593, fixed
+# in GCC 13); for GCC before 13 those warnings are switched off.
 add_library(bmpc_build_options INTERFACE)
+set(bmpc_old_gcc "$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>")
 target_compile_options(bmpc_build_options INTERFACE
-  $<$<CXX_COMPILER_ID:GNU>:-Wno-stringop-overflow -Wno-aggressive-loop-optimizations -Wno-maybe-uninitialized>)
+  "$<${bmpc_old_gcc}:-Wno-stringop-overflow;-Wno-aggressive-loop-optimizations;-Wno-maybe-uninitialized;-Wno-uninitialized>")
 # They run where they are built: use the whole instruction set (AVX-512 here is 4x SSE2).
 if(BMPC_NATIVE)
   target_compile_options(bmpc_build_options INTERFACE -O3 -march=native)

@@ -10,7 +10,7 @@ using namespace bmpc;
 TEST_CASE("BMPC learns to reach the target", "[agent][learning]") {
   // Reference returns over 50-step episodes (maximum 50), measured over 20 episodes in
   // tests/env: a uniformly random policy earns 6.8, the hand-tuned PD controller 44.0.
-  // BMPC reached 46.7 (MPC) and 46.2 (network policy) here in 1 min 46 s.
+  // BMPC reached 46.8 (MPC) and 45.8 (network policy) here, in 40 s.
   constexpr double kRandomReturn = 6.8;
   constexpr double kPdReturn = 44.0;
   constexpr Dims kDims{.obs = 4, .action = 2, .latent = 32, .mlp = 64, .enc = 32};
