@@ -25,11 +25,6 @@ struct RunState {
 };
 
 namespace detail {
-// Records one training window needs.
-template <typename AgentT>
-nn::Index window_of(const AgentT& agent) {
-  return agent.config().model.horizon + 1;
-}
 template <typename S>
 void put_arena(io::CheckpointWriter& w, const std::string& name, const nn::Arena<S>& a) {
   w.add_values(name, a.data(), static_cast<std::size_t>(a.size()));
@@ -147,7 +142,7 @@ RunState load_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path
     if (book_size < 4 || (book_size - 4) % 3 != 0) r.fail("malformed section 'buffer.state'");
     std::vector<std::int64_t> book(book_size);
     r.read_values("buffer.state", book.data(), book_size);
-    if (book[0] < detail::window_of(agent)) r.fail("its replay buffer capacity is invalid");
+    if (book[0] < agent.config().model.horizon + 1) r.fail("its replay buffer capacity is invalid");
     buffer_state.head = book[1];
     buffer_state.used = book[2];
     buffer_state.next_id = static_cast<std::uint64_t>(book[3]);

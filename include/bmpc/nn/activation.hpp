@@ -40,15 +40,6 @@ struct Mish {
   template <int Width>
   static constexpr bool check_width() { return true; }
 
-  /// tanh(softplus(x)) elementwise.
-  template <typename A>
-  static auto tanh_softplus(const A& x) {
-    using S = typename A::Scalar;
-    const auto e = x.min(S(20)).exp();
-    const auto n = e * (e + S(2));
-    return n / (n + S(2));
-  }
-
   /// x ← mish(x), elementwise and in place.
   template <typename X>
   static void forward(X&& x) noexcept {

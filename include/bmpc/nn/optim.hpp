@@ -94,6 +94,13 @@ S global_norm(std::initializer_list<ConstArenaRef<S>> grads) noexcept {
   return std::sqrt(sum);
 }
 
+/// The clip coefficient min(1, max_norm / (norm + eps)) that clip_grad_norm applies.
+template <typename S>
+S clip_coefficient(S norm, S max_norm, S eps = S(1e-6)) noexcept {
+  const S coef = max_norm / (norm + eps);
+  return coef < S(1) ? coef : S(1);
+}
+
 /// Global-norm clipping (spec §3): scales every gradient by
 /// min(1, max_norm / (‖g‖ + eps)), ‖g‖ the L2 norm over all of them. Returns ‖g‖
 /// before clipping.
@@ -103,18 +110,11 @@ S clip_grad_norm(std::initializer_list<ArenaRef<S>> grads, S max_norm,
   S sum = S(0);
   for (const auto& g : grads) sum += g.squaredNorm();
   const S norm = std::sqrt(sum);
-  const S coef = max_norm / (norm + eps);
+  const S coef = clip_coefficient(norm, max_norm, eps);
   if (coef < S(1)) {
     for (auto g : grads) g *= coef;
   }
   return norm;
-}
-
-/// The clip coefficient min(1, max_norm / (norm + eps)) that clip_grad_norm applies.
-template <typename S>
-S clip_coefficient(S norm, S max_norm, S eps = S(1e-6)) noexcept {
-  const S coef = max_norm / (norm + eps);
-  return coef < S(1) ? coef : S(1);
 }
 
 /// Polyak averaging of a target copy, θ̄ ← θ̄ + τ (θ - θ̄) (spec §1, τ = 0.01).
