@@ -30,3 +30,9 @@ if(BMPC_BUILD_TESTS)
   add_test(NAME "example: custom_env" COMMAND bmpc_custom_env --steps 600 --light --out ${CMAKE_CURRENT_BINARY_DIR}/custom_env_test)
   set_tests_properties("example: custom_env" PROPERTIES PASS_REGULAR_EXPRESSION "network policy on a new set point")
 endif()
+
+# DeepMind Control tasks in MuJoCo, and the bmpc-train / bmpc-eval programs.
+option(BMPC_BUILD_MUJOCO "Build the MuJoCo tasks and bmpc-train / bmpc-eval (needs libmujoco-dev)" ON)
+if(BMPC_BUILD_MUJOCO)
+  add_subdirectory(mujoco)
+endif()

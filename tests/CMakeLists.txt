@@ -103,3 +103,9 @@ find_program(DOXYGEN doxygen REQUIRED)
 add_test(NAME "docs: doxygen without warnings"
   COMMAND ${CMAKE_COMMAND} -DDOXYGEN=${DOXYGEN} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/doxygen/check.cmake)
+
+# The MuJoCo tasks of the examples (no agent inside: cheap to build).
+if(TARGET bmpc_dmc)
+  bmpc_add_test(mujoco_tests mujoco/tolerance_test.cpp mujoco/tasks_test.cpp)
+  target_link_libraries(mujoco_tests PRIVATE bmpc_dmc)
+endif()

@@ -1,0 +1,105 @@
+# MuJoCo re-creations of DeepMind Control tasks, and the bmpc-train / bmpc-eval programs.
+
+find_package(mujoco 2.2 REQUIRED CONFIG)
+find_package(CLI11 REQUIRED CONFIG)
+find_package(Threads REQUIRED)
+
+# The tasks: plain code compiled once, no agent inside.
+add_library(bmpc_dmc STATIC
+  dmc/physics.cpp
+  tasks/registry.cpp
+  tasks/pendulum.cpp
+  tasks/cartpole.cpp
+  tasks/acrobot.cpp
+  tasks/reacher.cpp
+  tasks/finger.cpp
+  tasks/cup.cpp
+  tasks/cheetah.cpp
+  tasks/walker.cpp
+  tasks/hopper.cpp)
+target_include_directories(bmpc_dmc PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(bmpc_dmc PUBLIC bmpc::bmpc mujoco::mujoco bmpc_build_options)
+target_compile_options(bmpc_dmc PRIVATE -Wall -Wextra -Wpedantic)
+target_compile_definitions(bmpc_dmc PRIVATE BMPC_MUJOCO_SOURCE_MODELS="${CMAKE_CURRENT_SOURCE_DIR}/models")
+
+# One agent per observation/action size and preset, each in its own translation unit
+# (an agent instantiation is the expensive part of the build). Task sizes share agents.
+set(BMPC_DMC_PRESETS "cpu;small;1m;5m" CACHE STRING "Model presets compiled into bmpc-train/bmpc-eval")
+set(BMPC_DMC_SIZES "3x1;5x1;6x1;6x2;9x2;8x2;17x6;24x6;15x4" CACHE STRING
+  "Observation x action sizes compiled into bmpc-train/bmpc-eval (all tasks by default)")
+set(dmc_dims_cpu "PresetCpu")
+set(dmc_dims_small "bmpc::PresetSmall")
+set(dmc_dims_1m "bmpc::Preset1M")
+set(dmc_dims_5m "bmpc::Preset5M")
+set(instance_sources)
+set(DECLARATIONS "")
+set(ENTRIES "")
+foreach(size IN LISTS BMPC_DMC_SIZES)
+  string(REPLACE "x" ";" parts ${size})
+  list(GET parts 0 OBS)
+  list(GET parts 1 ACT)
+  foreach(PRESET IN LISTS BMPC_DMC_PRESETS)
+    if(NOT DEFINED dmc_dims_${PRESET})
+      message(FATAL_ERROR "BMPC_DMC_PRESETS: unknown preset '${PRESET}' (known: cpu, small, 1m, 5m)")
+    endif()
+    set(DIMS ${dmc_dims_${PRESET}})
+    set(PRESET_ID ${PRESET})
+    if(PRESET MATCHES "^[0-9]")
+      set(PRESET_ID "p${PRESET}")
+    endif()
+    set(tu ${CMAKE_CURRENT_BINARY_DIR}/instances/agent_${OBS}x${ACT}_${PRESET}.cpp)
+    configure_file(programs/instance.cpp.in ${tu} @ONLY)
+    list(APPEND instance_sources ${tu})
+    string(APPEND DECLARATIONS "Instance instance_${OBS}x${ACT}_${PRESET_ID}();\n")
+    string(APPEND ENTRIES "instance_${OBS}x${ACT}_${PRESET_ID}(), ")
+  endforeach()
+endforeach()
+configure_file(programs/instances.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/instances/instances.cpp @ONLY)
+
+add_library(bmpc_dmc_agents STATIC ${instance_sources} ${CMAKE_CURRENT_BINARY_DIR}/instances/instances.cpp)
+target_link_libraries(bmpc_dmc_agents PUBLIC bmpc_dmc Threads::Threads)
+
+add_executable(bmpc-train programs/train_main.cpp)
+target_link_libraries(bmpc-train PRIVATE bmpc_dmc_agents CLI11::CLI11)
+add_executable(bmpc-eval programs/eval_main.cpp)
+target_link_libraries(bmpc-eval PRIVATE bmpc_dmc_agents CLI11::CLI11)
+
+if(BMPC_INSTALL)
+  install(TARGETS bmpc-train bmpc-eval RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT examples)
+  install(DIRECTORY models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/bmpc/mujoco COMPONENT examples)
+  install(PROGRAMS plot_curves.py DESTINATION ${CMAKE_INSTALL_BINDIR} RENAME bmpc-plot COMPONENT examples)
+endif()
+
+if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_PRESETS)
+  # A short pendulum run through both programs: train, resume, evaluate, plot.
+  set(run_dir ${CMAKE_CURRENT_BINARY_DIR}/program_test)
+  add_test(NAME "bmpc-train: short run" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1
+    --steps 1000 --seed-steps 500 --eval-every 500 --eval-episodes 1 --checkpoint-every 500 --out ${run_dir})
+  set_tests_properties("bmpc-train: short run" PROPERTIES FIXTURES_SETUP dmc_run
+    PASS_REGULAR_EXPRESSION "final evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy")
+  add_test(NAME "bmpc-train: resume" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1
+    --steps 1500 --seed-steps 500 --eval-every 500 --eval-episodes 1 --out ${run_dir}_resumed
+    --resume ${run_dir}/checkpoint.bin)
+  set_tests_properties("bmpc-train: resume" PROPERTIES FIXTURES_REQUIRED dmc_run
+    PASS_REGULAR_EXPRESSION "step 1500/1500.*final evaluation")
+  add_test(NAME "bmpc-eval: checkpoint" COMMAND bmpc-eval ${run_dir}/checkpoint.bin --episodes 2 --threads 1)
+  set_tests_properties("bmpc-eval: checkpoint" PROPERTIES FIXTURES_REQUIRED dmc_run
+    PASS_REGULAR_EXPRESSION "at step 1000 .*evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy [0-9.]+ ± [0-9.]+ \\(2 episodes each\\)")
+  add_test(NAME "bmpc-eval: checkpoint of another task" COMMAND bmpc-eval ${run_dir}/checkpoint.bin
+    --task acrobot-swingup --preset cpu)
+  set_tests_properties("bmpc-eval: checkpoint of another task" PROPERTIES FIXTURES_REQUIRED dmc_run
+    PASS_REGULAR_EXPRESSION "error: .*(not compiled|obs)")
+  add_test(NAME "bmpc-train: unknown task lists the known ones" COMMAND bmpc-train --task cartpole-juggle)
+  set_tests_properties("bmpc-train: unknown task lists the known ones" PROPERTIES
+    PASS_REGULAR_EXPRESSION "error: unknown task 'cartpole-juggle'; known tasks: pendulum-swingup, .*hopper-hop")
+  add_test(NAME "bmpc-train: preset not compiled" COMMAND bmpc-train --task pendulum-swingup --preset 7m)
+  set_tests_properties("bmpc-train: preset not compiled" PROPERTIES
+    PASS_REGULAR_EXPRESSION "error: preset '7m' is not compiled for pendulum-swingup; compiled: cpu")
+  find_program(SYSTEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
+  if(SYSTEM_PYTHON3)
+    add_test(NAME "plot_curves: learning curve PNG" COMMAND ${SYSTEM_PYTHON3}
+      ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir} ${run_dir}_resumed --out ${run_dir}/curves.png)
+    set_tests_properties("plot_curves: learning curve PNG" PROPERTIES FIXTURES_REQUIRED dmc_run
+      DEPENDS "bmpc-train: resume" PASS_REGULAR_EXPRESSION "wrote .*curves.png")
+  endif()
+endif()

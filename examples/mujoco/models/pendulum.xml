@@ -1,0 +1,20 @@
+<!-- Pendulum: a 1 kg bob on a 0.5 m massless rod, torque-limited to 1 N·m, so it must
+     be swung up (facts sheet §4.1). qpos = 0 is upright. -->
+<mujoco model="pendulum">
+  <option timestep="0.02" integrator="Euler">
+    <flag contact="disable" energy="enable"/>
+  </option>
+  <worldbody>
+    <light pos="0 0 3" dir="0 0 -1"/>
+    <geom name="floor" type="plane" size="2 2 0.2"/>
+    <body name="pole" pos="0 0 0.6">
+      <joint name="hinge" type="hinge" axis="0 1 0" damping="0.1"/>
+      <geom name="base" type="cylinder" fromto="0 -0.03 0 0 0.03 0" size="0.021" mass="0"/>
+      <geom name="rod" type="capsule" fromto="0 0 0 0 0 0.5" size="0.02" mass="0"/>
+      <geom name="bob" type="sphere" pos="0 0 0.5" size="0.05" mass="1"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="torque" joint="hinge" gear="1" ctrllimited="true" ctrlrange="-1 1"/>
+  </actuator>
+</mujoco>

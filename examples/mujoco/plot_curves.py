@@ -1,0 +1,104 @@
+#!/usr/bin/python3
+"""Plots BMPC learning curves from bmpc-train metrics.csv files.
+
+Draws the evaluation return of the MPC policy and of the network policy against agent
+steps, one colour per run, and the published BMPC and TD-MPC2 returns of the same task
+at 100k, 500k and 1M steps (Wang et al., ICLR 2025, repository results file
+data_dmc_all_1M.json) as reference markers.
+
+    plot_curves.py RUN_DIR_OR_CSV [...] --out curves.png [--task NAME] [--max-steps N]
+
+Uses Debian's python3-matplotlib; run it with /usr/bin/python3.
+"""
+
+import argparse
+import csv
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+# Mean evaluation returns (0-1000) at 100k / 500k / 1M agent steps.
+PUBLISHED = {
+    "pendulum-swingup": {"BMPC": (794.7, 845.2, 801.3), "TD-MPC2": (611.6, 835.6, 845.9)},
+    "cartpole-balance": {"BMPC": (943.2, 995.2, 995.3), "TD-MPC2": (993.1, 997.5, 993.7)},
+    "cartpole-swingup": {"BMPC": (770.1, 874.4, 878.2), "TD-MPC2": (864.4, 881.2, 881.7)},
+    "acrobot-swingup": {"BMPC": (203.8, 393.8, 477.2), "TD-MPC2": (290.4, 482.8, 603.1)},
+    "reacher-easy": {"BMPC": (794.2, 968.7, 982.9), "TD-MPC2": (897.5, 983.4, 983.8)},
+    "reacher-hard": {"BMPC": (648.7, 928.4, 971.8), "TD-MPC2": (587.4, 937.6, 979.7)},
+    "finger-spin": {"BMPC": (943.5, 985.2, 984.1), "TD-MPC2": (966.8, 984.8, 986.4)},
+    "cup-catch": {"BMPC": (939.0, 982.0, 982.6), "TD-MPC2": (979.6, 983.0, 983.2)},
+    "cheetah-run": {"BMPC": (506.0, 824.0, 892.6), "TD-MPC2": (566.4, 804.2, 878.1)},
+    "walker-stand": {"BMPC": (976.4, 991.3, 991.5), "TD-MPC2": (914.9, 988.9, 990.2)},
+    "walker-walk": {"BMPC": (961.9, 977.8, 981.9), "TD-MPC2": (969.4, 978.4, 978.5)},
+    "walker-run": {"BMPC": (751.2, 839.4, 856.8), "TD-MPC2": (740.6, 836.4, 852.7)},
+    "hopper-stand": {"BMPC": (212.7, 914.6, 955.3), "TD-MPC2": (113.9, 915.4, 942.7)},
+    "hopper-hop": {"BMPC": (58.5, 428.4, 485.4), "TD-MPC2": (22.9, 371.5, 443.3)},
+}
+PUBLISHED_STEPS = (100_000, 500_000, 1_000_000)
+
+
+def read_run(path):
+    """Returns (label, task, steps, mpc, policy) of one run folder or metrics.csv."""
+    csv_path = os.path.join(path, "metrics.csv") if os.path.isdir(path) else path
+    folder = os.path.dirname(os.path.abspath(csv_path))
+    info = {}
+    run_txt = os.path.join(folder, "run.txt")
+    if os.path.exists(run_txt):
+        with open(run_txt) as f:
+            info = dict(line.strip().split("=", 1) for line in f if "=" in line)
+    steps, mpc, policy = [], [], []
+    with open(csv_path, newline="") as f:
+        for row in csv.DictReader(f):
+            if row["kind"] != "eval":
+                continue
+            steps.append(int(row["step"]))
+            mpc.append(float(row["eval_mpc_mean"]))
+            policy.append(float(row["eval_policy_mean"]) if row["eval_policy_mean"] else float("nan"))
+    if not steps:
+        sys.exit(f"error: {csv_path} has no evaluation rows")
+    label = os.path.basename(folder)
+    return label, info.get("task"), steps, mpc, policy
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("runs", nargs="+", help="bmpc-train output folders or metrics.csv files")
+    parser.add_argument("--out", required=True, help="PNG file to write")
+    parser.add_argument("--task", help="task for the reference points (default: from run.txt)")
+    parser.add_argument("--max-steps", type=int, help="right end of the step axis")
+    args = parser.parse_args()
+
+    runs = [read_run(r) for r in args.runs]
+    task = args.task or next((t for _, t, *_ in runs if t), None)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (label, _, steps, mpc, policy) in enumerate(runs):
+        c = colours[i % len(colours)]
+        ax.plot(steps, mpc, "-o", color=c, markersize=3, label=f"{label}: MPC policy")
+        ax.plot(steps, policy, "--s", color=c, markersize=3, label=f"{label}: network policy")
+    right = args.max_steps or max(max(r[2]) for r in runs)
+    if task in PUBLISHED:
+        for name, marker in (("BMPC", "*"), ("TD-MPC2", "D")):
+            pts = [(s, v) for s, v in zip(PUBLISHED_STEPS, PUBLISHED[task][name]) if s <= max(right, 100_000)]
+            ax.scatter([s for s, _ in pts], [v for _, v in pts], marker=marker, s=90, color="black",
+                       facecolors="none" if name == "TD-MPC2" else "black", zorder=5,
+                       label=f"published {name}")
+        right = max(right, 100_000)
+    ax.set_xlim(0, right * 1.03)
+    ax.set_ylim(0, 1000)
+    ax.set_xlabel("agent steps (action repeat 2)")
+    ax.set_ylabel("evaluation return")
+    ax.set_title(task or "BMPC")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=120)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
