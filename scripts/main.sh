@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs what is missing, builds bmpc-train in Release and trains BMPC on
-# cartpole-swingup (MuJoCo) for 12,000 steps, about 15 minutes on two cores; extra
+# cartpole-swingup (MuJoCo) for 10,000 steps, about 15 minutes on two cores; extra
 # arguments go to bmpc-train (e.g. --steps 100000 for the full-length run).
 : "${BMPC_BUILD_DIR:=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/build/main}"
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -12,7 +12,7 @@ bmpc_build -DBMPC_BUILD_TESTS=OFF -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMAR
 out="$BMPC_ROOT/out/cartpole-swingup"
 echo "== training BMPC on cartpole-swingup (returns 0-1000; random actions score about 25)"
 "$BMPC_BUILD_DIR/examples/mujoco/bmpc-train" --task cartpole-swingup --preset cpu --threads 2 \
-  --steps 12000 --eval-every 2000 --eval-episodes 5 --checkpoint-every 2000 --out "$out" "$@"
+  --steps 10000 --eval-every 2000 --eval-episodes 5 --checkpoint-every 2000 --out "$out" "$@"
 /usr/bin/python3 "$BMPC_ROOT/examples/mujoco/plot_curves.py" "$out" --out "$out/curves.png"
 echo "learning curve: $out/curves.png"
 echo "checkpoint:     $out/checkpoint.bin (evaluate: $BMPC_BUILD_DIR/examples/mujoco/bmpc-eval $out/checkpoint.bin)"

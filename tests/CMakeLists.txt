@@ -108,4 +108,14 @@ add_test(NAME "docs: doxygen without warnings"
 if(TARGET bmpc_dmc)
   bmpc_add_test(mujoco_tests mujoco/tolerance_test.cpp mujoco/tasks_test.cpp)
   target_link_libraries(mujoco_tests PRIVATE bmpc_dmc)
+  # The model and data of every task are freed: no leak, no invalid access. valgrind
+  # cannot run AVX-512 code, so this build of the task tests is portable.
+  find_program(VALGRIND valgrind)
+  if(VALGRIND)
+    add_executable(mujoco_memory_tests mujoco/tasks_test.cpp $<TARGET_OBJECTS:bmpc_test_main>)
+    target_link_libraries(mujoco_memory_tests PRIVATE bmpc_dmc Catch2::Catch2)
+    add_test(NAME "mujoco_tests under valgrind: no leaks"
+      COMMAND ${VALGRIND} --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=1
+        $<TARGET_FILE:mujoco_memory_tests> "[memory]")
+  endif()
 endif()

@@ -4,7 +4,8 @@ find_package(mujoco 2.2 REQUIRED CONFIG)
 find_package(CLI11 REQUIRED CONFIG)
 find_package(Threads REQUIRED)
 
-# The tasks: plain code compiled once, no agent inside.
+# The tasks: plain code compiled once, no agent inside, and portable (no -march=native),
+# so that it also runs under valgrind.
 add_library(bmpc_dmc STATIC
   dmc/physics.cpp
   tasks/registry.cpp
@@ -18,7 +19,7 @@ add_library(bmpc_dmc STATIC
   tasks/walker.cpp
   tasks/hopper.cpp)
 target_include_directories(bmpc_dmc PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(bmpc_dmc PUBLIC bmpc::bmpc mujoco::mujoco bmpc_build_options)
+target_link_libraries(bmpc_dmc PUBLIC bmpc::bmpc mujoco::mujoco)
 target_compile_options(bmpc_dmc PRIVATE -Wall -Wextra -Wpedantic)
 target_compile_definitions(bmpc_dmc PRIVATE BMPC_MUJOCO_SOURCE_MODELS="${CMAKE_CURRENT_SOURCE_DIR}/models")
 
@@ -57,7 +58,7 @@ endforeach()
 configure_file(programs/instances.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/instances/instances.cpp @ONLY)
 
 add_library(bmpc_dmc_agents STATIC ${instance_sources} ${CMAKE_CURRENT_BINARY_DIR}/instances/instances.cpp)
-target_link_libraries(bmpc_dmc_agents PUBLIC bmpc_dmc Threads::Threads)
+target_link_libraries(bmpc_dmc_agents PUBLIC bmpc_dmc bmpc_build_options Threads::Threads)
 
 add_executable(bmpc-train programs/train_main.cpp)
 target_link_libraries(bmpc-train PRIVATE bmpc_dmc_agents CLI11::CLI11)
@@ -74,22 +75,24 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
   # A short pendulum run through both programs: train, resume, evaluate, plot.
   set(run_dir ${CMAKE_CURRENT_BINARY_DIR}/program_test)
   add_test(NAME "bmpc-train: short run" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1
-    --steps 1000 --seed-steps 500 --eval-every 500 --eval-episodes 1 --checkpoint-every 500 --out ${run_dir})
+    --steps 1500 --stop-at 1000 --seed-steps 500 --eval-every 500 --eval-episodes 1 --out ${run_dir})
   set_tests_properties("bmpc-train: short run" PROPERTIES FIXTURES_SETUP dmc_run
-    PASS_REGULAR_EXPRESSION "final evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy")
+    PASS_REGULAR_EXPRESSION "stopped at step 1000 of 1500; continue with --resume")
   add_test(NAME "bmpc-train: resume" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1
     --steps 1500 --seed-steps 500 --eval-every 500 --eval-episodes 1 --out ${run_dir}_resumed
     --resume ${run_dir}/checkpoint.bin)
   set_tests_properties("bmpc-train: resume" PROPERTIES FIXTURES_REQUIRED dmc_run
-    PASS_REGULAR_EXPRESSION "step 1500/1500.*final evaluation")
+    PASS_REGULAR_EXPRESSION "step 1500/1500.*final evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy")
   add_test(NAME "bmpc-eval: checkpoint" COMMAND bmpc-eval ${run_dir}/checkpoint.bin --episodes 2 --threads 1)
   set_tests_properties("bmpc-eval: checkpoint" PROPERTIES FIXTURES_REQUIRED dmc_run
     PASS_REGULAR_EXPRESSION "at step 1000 .*evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy [0-9.]+ ± [0-9.]+ \\(2 episodes each\\)")
   add_test(NAME "bmpc-eval: checkpoint of another task" COMMAND bmpc-eval ${run_dir}/checkpoint.bin
     --task acrobot-swingup --preset cpu)
   set_tests_properties("bmpc-eval: checkpoint of another task" PROPERTIES FIXTURES_REQUIRED dmc_run
-    PASS_REGULAR_EXPRESSION "error: .*(not compiled|obs)")
-  add_test(NAME "bmpc-train: unknown task lists the known ones" COMMAND bmpc-train --task cartpole-juggle)
+    PASS_REGULAR_EXPRESSION "error: .*(is not compiled for acrobot-swingup|holds an agent of)")
+  # The later --task wins (scripts pass defaults that callers override).
+  add_test(NAME "bmpc-train: unknown task lists the known ones" COMMAND bmpc-train --task pendulum-swingup
+    --task cartpole-juggle)
   set_tests_properties("bmpc-train: unknown task lists the known ones" PROPERTIES
     PASS_REGULAR_EXPRESSION "error: unknown task 'cartpole-juggle'; known tasks: pendulum-swingup, .*hopper-hop")
   add_test(NAME "bmpc-train: preset not compiled" COMMAND bmpc-train --task pendulum-swingup --preset 7m)

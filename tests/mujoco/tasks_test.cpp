@@ -4,6 +4,8 @@
 
 #include <catch2/catch.hpp>
 
+#include <cstdlib>
+
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -110,7 +112,7 @@ TEST_CASE("under random actions every task gives finite observations and rewards
   }
 }
 
-TEST_CASE("seeded resets are reproducible and differ between seeds") {
+TEST_CASE("seeded resets are reproducible and differ between seeds", "[memory]") {
   for (const Facts& f : kFacts) {
     INFO(f.task);
     auto task = dmc::make_task(f.task);
@@ -151,7 +153,7 @@ TEST_CASE("the environment adapter: 1000 control steps, action repeat 2 summing 
   CHECK(control.task().physics().data()->ctrl[0] == 1.0);
 }
 
-TEST_CASE("the adapter rejects wrong sizes, stepping before reset and non-finite actions") {
+TEST_CASE("the adapter rejects wrong sizes, stepping before reset and non-finite actions", "[memory]") {
   CHECK_THROWS_AS((dmc::ControlEnv<4, 1>("cartpole-swingup")), bmpc::SizeError);
   CHECK_THROWS_AS((dmc::ControlEnv<5, 2>("cartpole-swingup")), bmpc::SizeError);
   dmc::ControlEnv<3, 1> env("pendulum-swingup");
@@ -160,7 +162,7 @@ TEST_CASE("the adapter rejects wrong sizes, stepping before reset and non-finite
   CHECK_THROWS_AS(env.step(bmpc::ActionVector<1>::Constant(std::nanf(""))), bmpc::NumericError);
 }
 
-TEST_CASE("unknown tasks, missing and invalid model files are clear errors naming what was asked for") {
+TEST_CASE("unknown tasks, missing and invalid model files are clear errors naming what was asked for", "[memory]") {
   try {
     dmc::make_task("cartpole-juggle");
     FAIL("no exception");
@@ -186,6 +188,23 @@ TEST_CASE("unknown tasks, missing and invalid model files are clear errors namin
     CHECK_THAT(std::string(e.what()), Catch::Contains(bad.string()));
   }
   CHECK_THROWS_AS(dmc::Physics(dir / "absent.xml"), dmc::ModelError);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("BMPC_MUJOCO_MODELS points the tasks at another model folder, whatever the working directory") {
+  const auto dir = std::filesystem::temp_directory_path() / "bmpc_dmc_model_dir";
+  std::filesystem::create_directories(dir);
+  std::filesystem::copy_file(dmc::find_model("pendulum.xml"), dir / "pendulum.xml",
+                             std::filesystem::copy_options::overwrite_existing);
+  const auto cwd = std::filesystem::current_path();
+  std::filesystem::current_path(std::filesystem::temp_directory_path());
+  ::setenv("BMPC_MUJOCO_MODELS", dir.c_str(), 1);
+  CHECK(dmc::find_model("pendulum.xml") == dir / "pendulum.xml");
+  CHECK(dmc::make_task("pendulum-swingup")->physics().path() == dir / "pendulum.xml");
+  // Files the folder lacks are still found in the built-in places.
+  CHECK(dmc::find_model("walker.xml").parent_path() != dir);
+  ::unsetenv("BMPC_MUJOCO_MODELS");
+  std::filesystem::current_path(cwd);
   std::filesystem::remove_all(dir);
 }
 

@@ -26,3 +26,15 @@ if(NOT last_output MATCHES "consumer ok: bmpc ${VERSION},")
   message(FATAL_ERROR "unexpected consumer output (expected version ${VERSION}): ${last_output}")
 endif()
 message(STATUS "${last_output}")
+
+# The MuJoCo programs, when built, install with their models and find them there.
+if(EXISTS ${prefix}/bin/bmpc-train)
+  if(NOT EXISTS ${prefix}/share/bmpc/mujoco/pendulum.xml)
+    message(FATAL_ERROR "bmpc-train is installed without its models")
+  endif()
+  run(${CMAKE_COMMAND} -E env --unset=BMPC_MUJOCO_MODELS ${prefix}/bin/bmpc-train --task pendulum-swingup
+      --steps 500 --eval-episodes 0 --out ${WORK_DIR}/run)
+  if(NOT last_output MATCHES "final evaluation")
+    message(FATAL_ERROR "unexpected installed bmpc-train output: ${last_output}")
+  endif()
+endif()

@@ -29,6 +29,8 @@ void read_run_file(programs::EvalOptions& o) {
 int main(int argc, char** argv) {
   programs::EvalOptions o;
   CLI::App app{"Evaluates a bmpc-train checkpoint with the MPC policy and the network policy."};
+  // A later value wins, so that scripts can pass defaults and their callers override them.
+  app.option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   app.add_option("checkpoint", o.checkpoint, "checkpoint file (checkpoint.bin of a bmpc-train run)")
       ->required()->check(CLI::ExistingFile);
   app.add_option("--task", o.task, "task (default: from run.txt beside the checkpoint)");

@@ -17,6 +17,7 @@ struct TrainOptions {
   long eval_every = 10'000;
   int eval_episodes = 10;
   long checkpoint_every = 10'000;
+  long stop_at = -1;     // stop at the first episode end at or after this step (-1: run to steps)
   long seed_steps = -1;  // -1: the spec's max(1000, 5 · episode length) = 2500
   std::filesystem::path out;
   std::filesystem::path resume;

@@ -43,6 +43,7 @@ int train(const TrainOptions& o) {
   run.eval_episodes = o.eval_episodes;
   run.output_dir = o.out;
   run.checkpoint_every = o.checkpoint_every;
+  run.stop_at = o.stop_at;
   run.env_seed = static_cast<std::uint64_t>(o.seed) * 1'000'003ull;
   run.progress_is_terminal = isatty(fileno(stdout)) != 0;
   run.progress_interval = 15.0;
@@ -56,8 +57,13 @@ int train(const TrainOptions& o) {
               o.task.c_str(), Obs, Act, o.preset.c_str(), D.latent, D.mlp, D.enc, o.steps, o.seed, o.threads);
   std::fflush(stdout);
   trainer.run();
-  print_eval("final evaluation", trainer.last_eval(bmpc::ActingPolicy::planner),
-             trainer.last_eval(bmpc::ActingPolicy::network));
+  if (trainer.state().step < o.steps) {
+    std::printf("stopped at step %lld of %ld; continue with --resume %s\n",
+                static_cast<long long>(trainer.state().step), o.steps, trainer.checkpoint_path().c_str());
+  } else {
+    print_eval("final evaluation", trainer.last_eval(bmpc::ActingPolicy::planner),
+               trainer.last_eval(bmpc::ActingPolicy::network));
+  }
   std::printf("metrics: %s\ncheckpoint: %s\n", trainer.metrics_path().c_str(), trainer.checkpoint_path().c_str());
   return 0;
 }

@@ -13,6 +13,8 @@ int main(int argc, char** argv) {
   programs::TrainOptions o;
   bool list = false;
   CLI::App app{"Trains a BMPC agent on a MuJoCo DeepMind Control task (500 agent steps per episode)."};
+  // A later value wins, so that scripts can pass defaults and their callers override them.
+  app.option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   app.add_option("--task", o.task, "task name, e.g. cartpole-swingup (see --list)")->capture_default_str();
   app.add_option("--steps", o.steps, "agent steps (each is 2 control steps)")->capture_default_str()->check(CLI::PositiveNumber);
   app.add_option("--seed", o.seed, "seed of the agent and the environment")->capture_default_str()->check(CLI::NonNegativeNumber);
@@ -24,6 +26,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::NonNegativeNumber);
   app.add_option("--seed-steps", o.seed_steps, "random-action steps before the first update (-1: the spec's 2500)")
       ->capture_default_str()->check(CLI::Range(-1L, 1L << 40));
+  app.add_option("--stop-at", o.stop_at, "stop (with a checkpoint) at the first episode end at or after this step")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--out", o.out, "output folder (default out/<task>-<preset>-s<seed>)");
   app.add_option("--resume", o.resume, "continue from this checkpoint")->check(CLI::ExistingFile);
   app.add_flag("--list", list, "list the tasks and compiled presets, then exit");
