@@ -37,6 +37,15 @@ target_compile_definitions(model_tests PRIVATE
 find_package(Threads REQUIRED)
 target_link_libraries(nn_tests PRIVATE Threads::Threads)
 
+# Checks of the build and the tooling rather than of run-time behaviour; the sanitizer
+# build (BMPC_SANITIZE) leaves them out, and the allocation test, which replaces the
+# allocator that AddressSanitizer needs, and valgrind, which cannot run beside it.
+set(bmpc_tooling_checks ON)
+if(BMPC_SANITIZE)
+  set(bmpc_tooling_checks OFF)
+endif()
+
+if(bmpc_tooling_checks)
 # Every public header compiles on its own (it includes what it uses).
 file(GLOB_RECURSE bmpc_public_headers RELATIVE ${PROJECT_SOURCE_DIR}/include
   CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/bmpc/*.hpp)
@@ -85,24 +94,33 @@ add_test(NAME "package: install and find_package"
     -DVERSION=${PROJECT_VERSION}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run.cmake)
 
-bmpc_add_test(planning_tests planning/mppi_test.cpp)
-target_link_libraries(planning_tests PRIVATE Threads::Threads)
-
-# Its own executable: it replaces the global allocation functions to count them.
-bmpc_add_test(allocation_tests planning/no_allocation_test.cpp)
-target_link_libraries(allocation_tests PRIVATE Threads::Threads)
-
-bmpc_add_test(env_tests env/environment_test.cpp buffer/replay_buffer_test.cpp)
-bmpc_add_test(agent_tests agent/agent_test.cpp)
-target_link_libraries(agent_tests PRIVATE Threads::Threads)
-bmpc_add_test(end_to_end_tests agent/end_to_end_test.cpp)
-target_link_libraries(end_to_end_tests PRIVATE Threads::Threads)
-
 # The API reference builds without a single Doxygen warning.
 find_program(DOXYGEN doxygen REQUIRED)
 add_test(NAME "docs: doxygen without warnings"
   COMMAND ${CMAKE_COMMAND} -DDOXYGEN=${DOXYGEN} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/doxygen/check.cmake)
+
+# Its own executable: it replaces the global allocation functions to count them.
+bmpc_add_test(allocation_tests planning/no_allocation_test.cpp)
+target_link_libraries(allocation_tests PRIVATE Threads::Threads)
+endif()
+
+bmpc_add_test(planning_tests planning/mppi_test.cpp)
+target_link_libraries(planning_tests PRIVATE Threads::Threads)
+
+bmpc_add_test(env_tests env/environment_test.cpp buffer/replay_buffer_test.cpp)
+bmpc_add_test(agent_tests agent/agent_test.cpp)
+target_link_libraries(agent_tests PRIVATE Threads::Threads)
+# The sanitizer build runs the short learning test only (the full one takes tens of
+# minutes there).
+if(BMPC_SANITIZE)
+  add_executable(end_to_end_tests agent/end_to_end_test.cpp $<TARGET_OBJECTS:bmpc_test_main>)
+  target_link_libraries(end_to_end_tests PRIVATE bmpc_test_options)
+  catch_discover_tests(end_to_end_tests TEST_PREFIX "end_to_end_tests: " TEST_SPEC "[short]")
+else()
+  bmpc_add_test(end_to_end_tests agent/end_to_end_test.cpp)
+endif()
+target_link_libraries(end_to_end_tests PRIVATE Threads::Threads)
 
 # The MuJoCo tasks of the examples (no agent inside: cheap to build).
 if(TARGET bmpc_dmc)
@@ -111,7 +129,7 @@ if(TARGET bmpc_dmc)
   # The model and data of every task are freed: no leak, no invalid access. valgrind
   # cannot run AVX-512 code, so this build of the task tests is portable.
   find_program(VALGRIND valgrind)
-  if(VALGRIND)
+  if(VALGRIND AND bmpc_tooling_checks)
     add_executable(mujoco_memory_tests mujoco/tasks_test.cpp $<TARGET_OBJECTS:bmpc_test_main>)
     target_link_libraries(mujoco_memory_tests PRIVATE bmpc_dmc Catch2::Catch2)
     add_test(NAME "mujoco_tests under valgrind: no leaks"
@@ -119,3 +137,27 @@ if(TARGET bmpc_dmc)
         $<TARGET_FILE:mujoco_memory_tests> "[memory]")
   endif()
 endif()
+
+# Reliability: identical reruns, faults recovered from or reported (non-finite values,
+# a full disk, inconsistent checkpoints) and training processes killed with SIGKILL.
+add_executable(bmpc_training_process reliability/training_process.cpp)
+target_link_libraries(bmpc_training_process PRIVATE bmpc_test_options Threads::Threads)
+bmpc_add_test(reliability_tests
+  reliability/determinism_test.cpp
+  reliability/faults_test.cpp
+  reliability/kill_test.cpp)
+target_link_libraries(reliability_tests PRIVATE Threads::Threads)
+target_compile_definitions(reliability_tests PRIVATE BMPC_TRAINING_PROCESS="$<TARGET_FILE:bmpc_training_process>")
+add_dependencies(reliability_tests bmpc_training_process)
+
+# The long run (docs/reliability.md): a buffer filled many times over with reanalysis,
+# memory flat. The suite runs a short version; the documented command runs it long.
+add_executable(bmpc_long_run reliability/long_run.cpp)
+target_link_libraries(bmpc_long_run PRIVATE bmpc_test_options Threads::Threads)
+# AddressSanitizer keeps freed memory in quarantine: there the memory figure is not
+# checked, and a smaller buffer keeps the run short.
+set(long_run_args --laps 3 --capacity 1000 --max-growth-kib 1024)
+if(BMPC_SANITIZE)
+  set(long_run_args --laps 3 --capacity 400 --max-growth-kib 1000000000)
+endif()
+add_test(NAME "long run: buffer filled 3 times, invariants hold, memory flat" COMMAND bmpc_long_run ${long_run_args})

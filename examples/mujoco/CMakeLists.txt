@@ -74,9 +74,12 @@ endif()
 if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_PRESETS)
   # A short pendulum run through both programs: train, resume, evaluate, plot.
   set(run_dir ${CMAKE_CURRENT_BINARY_DIR}/program_test)
+  # Fresh folders: a resume continues whatever metrics.csv its folder holds.
+  add_test(NAME "bmpc-train: fresh folders" COMMAND ${CMAKE_COMMAND} -E rm -rf ${run_dir} ${run_dir}_resumed)
+  set_tests_properties("bmpc-train: fresh folders" PROPERTIES FIXTURES_SETUP dmc_folders)
   add_test(NAME "bmpc-train: short run" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1
     --steps 1500 --stop-at 1000 --seed-steps 500 --eval-every 500 --eval-episodes 1 --out ${run_dir})
-  set_tests_properties("bmpc-train: short run" PROPERTIES FIXTURES_SETUP dmc_run
+  set_tests_properties("bmpc-train: short run" PROPERTIES FIXTURES_SETUP dmc_run FIXTURES_REQUIRED dmc_folders
     PASS_REGULAR_EXPRESSION "stopped at step 1000 of 1500; continue with --resume")
   add_test(NAME "bmpc-train: resume" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1
     --steps 1500 --seed-steps 500 --eval-every 500 --eval-episodes 1 --out ${run_dir}_resumed

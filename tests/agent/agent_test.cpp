@@ -8,26 +8,15 @@
 
 #include "bmpc/agent.hpp"
 #include "bmpc/env/point_mass.hpp"
+#include "support/light_agent.hpp"
 
 using namespace bmpc;
 namespace fs = std::filesystem;
 
 namespace {
-constexpr Dims kDims{.obs = 4, .action = 2, .latent = 16, .mlp = 32, .enc = 16};
+constexpr Dims kDims = test::kLightDims;
 using TestAgent = Agent<PointMass, kDims>;
-
-// Spec defaults, with a lighter planner so that the tests stay fast.
-AgentConfig light_config() {
-  AgentConfig c;
-  c.episode_length = 50;
-  c.seed_steps = 120;
-  c.batch_size = 32;
-  c.planner.num_samples = 64;
-  c.planner.num_elites = 8;
-  c.planner.num_pi_trajs = 4;
-  c.planner.iterations = 2;
-  return c;
-}
+using test::light_config;
 
 void fill(TestAgent& agent, int episodes, std::uint64_t seed = 0) {
   PointMass env;
@@ -297,6 +286,7 @@ TEST_CASE("a non-finite observation or reward from the environment names the ste
   run.total_steps = 500;
   run.eval_episodes = 0;
   run.progress = nullptr;
+  run.max_dropped_in_a_row = 1;
   Trainer<Faulty, kDims> trainer(agent, env, env, run);
   try {
     trainer.run();

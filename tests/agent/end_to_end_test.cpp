@@ -4,10 +4,11 @@
 
 #include "bmpc/agent.hpp"
 #include "bmpc/env/point_mass.hpp"
+#include "support/light_agent.hpp"
 
 using namespace bmpc;
 
-TEST_CASE("BMPC learns to reach the target", "[agent][learning]") {
+TEST_CASE("BMPC learns to reach the target", "[agent][learning][full]") {
   // Reference returns over 50-step episodes (maximum 50), measured over 20 episodes in
   // tests/env: a uniformly random policy earns 6.8, the hand-tuned PD controller 44.0.
   // BMPC reached 46.8 (MPC) and 45.8 (network policy) here, in 40 s.
@@ -36,4 +37,28 @@ TEST_CASE("BMPC learns to reach the target", "[agent][learning]") {
   CHECK(mpc > kRandomReturn + 20.0);
   CHECK(mpc > 0.85 * kPdReturn);
   CHECK(policy > 0.8 * kPdReturn);  // BMPC's network policy is close to its planner
+}
+
+TEST_CASE("a short run with a light planner learns", "[agent][learning][short]") {
+  // The sanitizer build's end-to-end test (the full one is too slow there): 1,000
+  // steps of the light agent. Random actions earn 6.8; this run reached 36.2 (MPC) and
+  // 41.5 (network policy) in the Release build, in 4 s.
+  constexpr double kRandomReturn = 6.8;
+  AgentConfig config = test::light_config();
+  config.seed_steps = 300;
+  config.batch_size = 64;
+  Agent<PointMass, test::kLightDims> agent(config, 1000);
+  PointMass train_env, eval_env;
+  TrainerConfig run;
+  run.total_steps = 1000;
+  run.eval_every = 100000;
+  run.eval_episodes = 5;
+  run.progress = nullptr;
+  Trainer<PointMass, test::kLightDims> trainer(agent, train_env, eval_env, run);
+  trainer.run();
+  const double mpc = trainer.last_eval(ActingPolicy::planner).mean;
+  const double policy = trainer.last_eval(ActingPolicy::network).mean;
+  INFO("MPC " << mpc << ", network policy " << policy);
+  CHECK(mpc > kRandomReturn + 15.0);
+  CHECK(policy > kRandomReturn + 15.0);
 }

@@ -19,6 +19,7 @@ struct TrainOptions {
   long checkpoint_every = 10'000;
   long stop_at = -1;     // stop at the first episode end at or after this step (-1: run to steps)
   long seed_steps = -1;  // -1: the spec's max(1000, 5 · episode length) = 2500
+  bool no_timing = false;  // leave the timing columns of metrics.csv empty (reproducible files)
   std::filesystem::path out;
   std::filesystem::path resume;
 };

@@ -47,6 +47,7 @@ int train(const TrainOptions& o) {
   run.env_seed = static_cast<std::uint64_t>(o.seed) * 1'000'003ull;
   run.progress_is_terminal = isatty(fileno(stdout)) != 0;
   run.progress_interval = 15.0;
+  run.timing_columns = !o.no_timing;
   bmpc::Trainer<Env, D> trainer(*agent, train_env, eval_env, run);
   if (!o.resume.empty()) trainer.resume(o.resume);
 
@@ -56,6 +57,11 @@ int train(const TrainOptions& o) {
   std::printf("BMPC on %s (obs %d, action %d, preset %s: latent %d, mlp %d, enc %d), %ld steps, seed %ld, %d threads\n",
               o.task.c_str(), Obs, Act, o.preset.c_str(), D.latent, D.mlp, D.enc, o.steps, o.seed, o.threads);
   std::fflush(stdout);
+  if (trainer.state().step >= o.steps) {
+    std::printf("the checkpoint is at step %lld: this run of %ld steps is complete (raise --steps to continue)\n",
+                static_cast<long long>(trainer.state().step), o.steps);
+    return 0;
+  }
   trainer.run();
   if (trainer.state().step < o.steps) {
     std::printf("stopped at step %lld of %ld; continue with --resume %s\n",

@@ -64,7 +64,9 @@ class Agent {
                  config_.seed + 1),
         buffer_(config_.buffer_capacity),
         rng_(config_.seed + 2),
-        act_ws_(model_.make_workspace(1)) {}
+        act_ws_(model_.make_workspace(1)) {
+    keep_good_state();
+  }
 
   Agent(const Agent&) = delete;
   Agent& operator=(const Agent&) = delete;
@@ -87,8 +89,36 @@ class Agent {
   long total_updates() const noexcept { return total_updates_; }
   /// Reanalyses run so far.
   long reanalyses() const noexcept { return reanalyses_; }
-  /// Updates skipped for a non-finite loss or gradient.
+  /// Updates whose model or policy step was skipped for a non-finite loss or gradient.
   long skipped_updates() const noexcept { return skipped_; }
+  /// Times non-finite weights were found and the last good state was restored.
+  long restored_weights() const noexcept { return restored_; }
+  /// Sets restored_weights() (checkpoints).
+  void set_restored_weights(long n) noexcept { restored_ = n; }
+
+  /// Whether every parameter, target parameter, optimiser moment and the running scale
+  /// is finite (one pass over the arenas).
+  bool weights_finite() const {
+    const auto& m = model_;
+    auto adam_ok = [](const nn::AdamState<float>& a) { return a.exp_avg.allFinite() && a.exp_avg_sq.allFinite(); };
+    return m.model_params().allFinite() && m.policy_params().allFinite() && m.target_value_params().allFinite() &&
+           adam_ok(m.encoder_adam()) && adam_ok(m.rest_adam()) && adam_ok(m.policy_adam()) &&
+           std::isfinite(m.scale().value());
+  }
+  /// Copies the networks, optimiser states and running scale as the state to fall back
+  /// on, if they are finite (returns whether they were). Done at construction, at
+  /// every add_episode() and by load_checkpoint(); no allocation after the first.
+  bool keep_good_state() {
+    if (!weights_finite()) return false;
+    good_.model = model_.model_params();
+    good_.policy = model_.policy_params();
+    good_.target = model_.target_value_params();
+    good_.adam[0] = model_.encoder_adam();
+    good_.adam[1] = model_.rest_adam();
+    good_.adam[2] = model_.policy_adam();
+    good_.scale = model_.scale().value();
+    return true;
+  }
   /// Restores updates(), total_updates(), reanalyses() and skipped_updates() (checkpoints).
   void set_counters(long updates, long total, long reanalyses, long skipped) noexcept {
     updates_ = updates;
@@ -103,6 +133,71 @@ class Agent {
   const Decision& act(const Obs& obs, bool first_step, bool eval_mode,
                       ActingPolicy policy = ActingPolicy::planner) {
     if (!obs.allFinite()) throw NumericError("Agent::act: the observation is not finite");
+    choose(obs, first_step, eval_mode, policy);
+    // A non-finite action from a finite observation means non-finite weights: fall back
+    // on the last good state and choose again.
+    if (!decision_.action.allFinite()) {
+      if (!restore_if_corrupt()) throw NumericError("Agent::act: the chosen action is not finite");
+      planner_.reset();  // the failed plan left a non-finite warm start
+      choose(obs, true, eval_mode, policy);
+      if (!decision_.action.allFinite()) throw NumericError("Agent::act: the chosen action is not finite");
+    }
+    return decision_;
+  }
+
+  /// Stores a finished episode in the replay buffer, then check_weights().
+  void add_episode(const Episode<D.obs, D.action>& episode) {
+    buffer_.add(episode);
+    check_weights();
+  }
+
+  /// At an episode end (stored or dropped): keeps the current weights as the good state
+  /// if they are finite, otherwise restores the last good one (counted).
+  void check_weights() {
+    if (!keep_good_state()) restore_if_corrupt();
+  }
+
+  /// One update on a sampled batch (spec §3–§5). `pretrain`: no policy step and no
+  /// reanalysis, and the reanalysis clock does not advance. A non-finite loss or
+  /// gradient skips the step (counted); if the weights themselves are not finite, the
+  /// last good state is restored (counted in restored_weights()).
+  UpdateInfo<float> update(bool pretrain = false) {
+    const int h = config_.model.horizon;
+    buffer_.sample(h, config_.batch_size, rng_, batch_, records_);
+    if (!pretrain) {
+      ++updates_;
+      if (config_.reanalyze_batch_size > 0 && updates_ % config_.reanalyze_interval == 0) reanalyze();
+    }
+    ++total_updates_;
+    const UpdateInfo<float> info = model_.update(batch_, pretrain);
+    if (info.skipped || (!pretrain && !info.policy_updated)) {
+      ++skipped_;
+      restore_if_corrupt();
+    }
+    return info;
+  }
+
+  /// The last sampled batch and its ring positions ((H + 1) × batch).
+  const TrainingBatch<D, float>& last_batch() const noexcept { return batch_; }
+  /// Ring positions of the last batch's records: (H + 1) × batch, column b for sequence b.
+  const Eigen::Matrix<Index, Eigen::Dynamic, Eigen::Dynamic>& last_records() const noexcept { return records_; }
+
+ private:
+  // Restores the last good state when the weights are not finite; returns whether it did.
+  bool restore_if_corrupt() {
+    if (weights_finite()) return false;
+    model_.model_params() = good_.model;
+    model_.policy_params() = good_.policy;
+    model_.target_value_params() = good_.target;
+    model_.encoder_adam() = good_.adam[0];
+    model_.rest_adam() = good_.adam[1];
+    model_.policy_adam() = good_.adam[2];
+    model_.scale().set_value(good_.scale);
+    ++restored_;
+    return true;
+  }
+
+  void choose(const Obs& obs, bool first_step, bool eval_mode, ActingPolicy policy) {
     constexpr float nan = std::numeric_limits<float>::quiet_NaN();
     decision_.mean.setConstant(nan);
     decision_.std.setConstant(nan);
@@ -131,33 +226,8 @@ class Agent {
         for (int i = 0; i < D.action; ++i) decision_.action(i) = static_cast<float>(2.0 * rng_.uniform() - 1.0);
         break;
     }
-    return decision_;
   }
 
-  /// Stores a finished episode in the replay buffer.
-  void add_episode(const Episode<D.obs, D.action>& episode) { buffer_.add(episode); }
-
-  /// One update on a sampled batch (spec §3–§5). `pretrain`: no policy step and no
-  /// reanalysis, and the reanalysis clock does not advance.
-  UpdateInfo<float> update(bool pretrain = false) {
-    const int h = config_.model.horizon;
-    buffer_.sample(h, config_.batch_size, rng_, batch_, records_);
-    if (!pretrain) {
-      ++updates_;
-      if (config_.reanalyze_batch_size > 0 && updates_ % config_.reanalyze_interval == 0) reanalyze();
-    }
-    ++total_updates_;
-    const UpdateInfo<float> info = model_.update(batch_, pretrain);
-    if (info.skipped) ++skipped_;
-    return info;
-  }
-
-  /// The last sampled batch and its ring positions ((H + 1) × batch).
-  const TrainingBatch<D, float>& last_batch() const noexcept { return batch_; }
-  /// Ring positions of the last batch's records: (H + 1) × batch, column b for sequence b.
-  const Eigen::Matrix<Index, Eigen::Dynamic, Eigen::Dynamic>& last_records() const noexcept { return records_; }
-
- private:
   // Re-plans o_0..o_{Hr-1} of the first sequences with the current model (batch plan:
   // no warm start, exploration bounds), writes each (a*, σ₀, G*) to the record of
   // o_{t+1}, and replaces those experts in the current batch.
@@ -177,6 +247,11 @@ class Agent {
     for (Index t = 0; t < hr; ++t) {
       for (Index s = 0; s < r; ++s) {
         const Index c = t * r + s;
+        // Non-finite plans (weights gone bad, restored by this update) keep the stored expert.
+        if (!reanalysis_mean_.col(c).allFinite() || !reanalysis_std_.col(c).allFinite() ||
+            !std::isfinite(reanalysis_value_(0, c))) {
+          continue;
+        }
         buffer_.write_expert(records_(t + 1, s), reanalysis_mean_.col(c), reanalysis_std_.col(c),
                              reanalysis_value_(0, c));
         batch_.expert_mean.col(t * b + s) = reanalysis_mean_.col(c);
@@ -201,7 +276,12 @@ class Agent {
   nn::Batch<float, D.obs> reanalysis_obs_;
   nn::Batch<float, D.action> reanalysis_mean_, reanalysis_std_;
   nn::Batch<float, 1> reanalysis_value_;
-  long updates_ = 0, total_updates_ = 0, reanalyses_ = 0, skipped_ = 0;
+  struct GoodState {
+    nn::Arena<float> model, policy, target;
+    nn::AdamState<float> adam[3];
+    float scale = 1;
+  } good_;
+  long updates_ = 0, total_updates_ = 0, reanalyses_ = 0, skipped_ = 0, restored_ = 0;
 };
 
 }  // namespace bmpc

@@ -9,6 +9,8 @@
 #include <cstring>
 #include <filesystem>
 #include <optional>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "bmpc/agent/agent.hpp"
@@ -22,6 +24,8 @@ struct RunState {
   std::int64_t episode = 0;      ///< training episodes done
   std::int64_t evaluations = 0;  ///< evaluations done
   std::int64_t next_eval = 0;    ///< step of the next evaluation
+  std::int64_t dropped_episodes = 0;  ///< episodes dropped for a non-finite observation or reward
+  std::int64_t dropped_in_a_row = 0;  ///< of those, the latest ones in a row
 };
 
 namespace detail {
@@ -39,6 +43,9 @@ inline void put_rng(io::CheckpointWriter& w, const std::string& name, const Rng&
 template <typename Env, Dims D>
 void save_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path, const RunState& run = {},
                      bool with_buffer = true) {
+  if (!agent.weights_finite()) {
+    throw NumericError("save_checkpoint: the weights are not finite; " + path.string() + " is left as it was");
+  }
   auto& m = agent.model();
   io::CheckpointWriter w(io::CheckpointHeader::of(D, sizeof(float)));
   detail::put_arena(w, "model.params", m.model_params());
@@ -66,6 +73,9 @@ void save_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path, co
   w.add_values("counters", counters, 4);
   const std::int64_t runs[] = {run.step, run.episode, run.evaluations, run.next_eval};
   w.add_values("run", runs, 4);
+  // Optional when loading (files written before it existed read as zero faults).
+  const std::int64_t faults[] = {agent.restored_weights(), run.dropped_episodes, run.dropped_in_a_row};
+  w.add_values("faults", faults, 3);
   if (with_buffer) {
     auto& buffer = agent.buffer();
     buffer.for_each_block([&](const char* name, float* data, nn::Index n) {
@@ -83,15 +93,15 @@ void save_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path, co
   w.save(path);
 }
 
-/// Loads a checkpoint into the agent and returns the run position. Throws
-/// CheckpointError (naming the file and the reason) for a missing, truncated, corrupt
-/// or mismatched file, in which case the agent is left exactly as it was. A replay
-/// buffer of another capacity (a run of another length) is moved into this agent's,
-/// oldest episodes first.
+/// Loads a checkpoint already read and validated by `r` (e.g. from memory); see the
+/// overload that takes a path.
 template <typename Env, Dims D>
-RunState load_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path) {
+RunState load_checkpoint(Agent<Env, D>& agent, const io::CheckpointReader& r) {
   using Model = typename Agent<Env, D>::Model;
-  const io::CheckpointReader r(path, io::CheckpointHeader::of(D, sizeof(float)));
+  if (r.header().scalar_bytes != sizeof(float) || r.header().dims != io::CheckpointHeader::of(D, sizeof(float)).dims) {
+    r.fail("it holds an agent of " + r.header().describe() + ", expected " +
+           io::CheckpointHeader::of(D, sizeof(float)).describe());
+  }
   auto& m = agent.model();
   // Read everything into temporaries first: nothing changes unless all of it is valid.
   auto arena = [&](const std::string& name, nn::Index size) {
@@ -128,9 +138,33 @@ RunState load_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path
   std::int64_t counters[4], runs[4];
   r.read_values("counters", counters, 4);
   r.read_values("run", runs, 4);
+  std::int64_t faults[3] = {0, 0, 0};  // absent from older files, which also lack the third
+  if (r.has("faults")) r.read_values("faults", faults, r.size_of("faults") == 16 ? 2 : 3);
   if (!std::isfinite(scale) || !(scale > 0)) r.fail("the running scale is not a positive number");
   if (!model_params.allFinite() || !policy_params.allFinite() || !target.allFinite()) {
     r.fail("the parameters hold non-finite values");
+  }
+  // Counts beyond 2^53 cannot come from a run (and would overflow as it goes on).
+  constexpr std::int64_t max_count = std::int64_t{1} << 53;
+  auto count_ok = [](std::int64_t v) { return v >= 0 && v <= max_count; };
+  for (const AdamLoad& a : adam) {
+    if (!a.m.allFinite() || !a.v.allFinite() || (a.v.array() < 0).any() || !count_ok(a.step)) {
+      r.fail("an optimiser state is invalid (non-finite or negative moments, or a step out of range)");
+    }
+  }
+  auto zero = [](const Rng::State& s) { return s[0] == 0 && s[1] == 0 && s[2] == 0 && s[3] == 0; };
+  bool dead_rng = zero(agent_rng) || zero(model_rng);
+  for (const auto& s : planner_rng) dead_rng = dead_rng || zero(s);
+  if (dead_rng) r.fail("a random generator state is all zero");
+  if (has_warm != 0 && !warm.allFinite()) r.fail("the planner's warm start is not finite");
+  for (std::int64_t v : counters) {
+    if (!count_ok(v)) r.fail("a counter is negative or out of range");
+  }
+  for (std::int64_t v : runs) {
+    if (!count_ok(v)) r.fail("the run position is negative or out of range");
+  }
+  for (std::int64_t v : faults) {
+    if (!count_ok(v)) r.fail("a fault counter is negative or out of range");
   }
 
   auto& buffer = agent.buffer();
@@ -142,34 +176,48 @@ RunState load_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path
     if (book_size < 4 || (book_size - 4) % 3 != 0) r.fail("malformed section 'buffer.state'");
     std::vector<std::int64_t> book(book_size);
     r.read_values("buffer.state", book.data(), book_size);
-    if (book[0] < agent.config().model.horizon + 1) r.fail("its replay buffer capacity is invalid");
+    // The capacity must match every record section before the ring is allocated (the
+    // reward section bounds it by the file's size).
+    const std::int64_t capacity = book[0];
+    const std::size_t records = r.size_of("buffer.reward") / sizeof(float);
+    if (capacity < agent.config().model.horizon + 1 || static_cast<std::size_t>(capacity) != records) {
+      r.fail("its replay buffer capacity is invalid");
+    }
+    const std::pair<const char*, std::size_t> rows[] = {{"obs", D.obs}, {"action", D.action},
+        {"expert_mean", D.action}, {"expert_std", D.action}, {"reward", 1}, {"expert_value", 1}};
+    for (const auto& [name, n] : rows) {
+      if (r.size_of(std::string("buffer.") + name) != records * n * sizeof(float)) {
+        r.fail(std::string("section 'buffer.") + name + "' does not hold the replay buffer's capacity");
+      }
+    }
     buffer_state.head = book[1];
     buffer_state.used = book[2];
     buffer_state.next_id = static_cast<std::uint64_t>(book[3]);
-    nn::Index total = 0;
     for (std::size_t i = 4; i < book_size; i += 3) {
-      const nn::Index start = book[i], length = book[i + 1];
-      if (start < 0 || start >= book[0] || length < 1 || length > book[0]) {
-        r.fail("the replay buffer's episode table is inconsistent");
-      }
-      total += length;
-      buffer_state.episodes.push_back({start, length, static_cast<std::uint64_t>(book[i + 2])});
+      buffer_state.episodes.push_back({book[i], book[i + 1], static_cast<std::uint64_t>(book[i + 2])});
     }
-    if (total != buffer_state.used || total > book[0] || buffer_state.head < 0 || buffer_state.head >= book[0]) {
-      r.fail("the replay buffer's episode table is inconsistent");
+    if (const char* why = Agent<Env, D>::Buffer::invalid_state(buffer_state, capacity)) {
+      r.fail(std::string("the replay buffer's episode table is inconsistent: ") + why);
     }
     // The stored ring, at its own capacity; moved into the agent's below.
-    stored.emplace(book[0]);
+    stored.emplace(capacity);
     stored->for_each_block([&](const char* name, float* data, nn::Index n) {
       const auto bytes = r.section(std::string("buffer.") + name, static_cast<std::size_t>(n) * sizeof(float));
       std::memcpy(data, bytes.data(), bytes.size());
     });
     stored->set_state(buffer_state);
+    if (const char* why = stored->invalid_records()) r.fail(std::string("its replay buffer is unusable: ") + why);
     if (stored->capacity() != buffer.capacity()) {
       // Another run length: refill a ring of this agent's capacity, oldest episodes first
       // (evicted as usual when it is smaller).
       typename Agent<Env, D>::Buffer resized(buffer.capacity());
-      for (const auto& span : stored->episodes()) resized.add(stored->episode(span));
+      for (const auto& span : stored->episodes()) {
+        if (span.length > resized.capacity()) {
+          r.fail("a stored episode of " + std::to_string(span.length) + " records does not fit this agent's buffer of " +
+                 std::to_string(resized.capacity()));
+        }
+        resized.add(stored->episode(span));
+      }
       stored.emplace(std::move(resized));
     }
   }
@@ -204,8 +252,20 @@ RunState load_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path
   agent.planner().reset();
   if (has_warm != 0) agent.planner().set_warm_start(warm);
   agent.set_counters(counters[0], counters[1], counters[2], counters[3]);
+  agent.set_restored_weights(faults[0]);
+  agent.keep_good_state();
   if (stored) buffer = std::move(*stored);
-  return RunState{runs[0], runs[1], runs[2], runs[3]};
+  return RunState{runs[0], runs[1], runs[2], runs[3], faults[1], faults[2]};
+}
+
+/// Loads a checkpoint into the agent and returns the run position. Throws
+/// CheckpointError (naming the file and the reason) for a missing, truncated, corrupt
+/// or mismatched file, in which case the agent is left exactly as it was. A replay
+/// buffer of another capacity (a run of another length) is moved into this agent's,
+/// oldest episodes first.
+template <typename Env, Dims D>
+RunState load_checkpoint(Agent<Env, D>& agent, const std::filesystem::path& path) {
+  return load_checkpoint(agent, io::CheckpointReader(path, io::CheckpointHeader::of(D, sizeof(float))));
 }
 
 }  // namespace bmpc

@@ -4,11 +4,14 @@
 /// pretraining, one update per step, periodic evaluation of the MPC and the network
 /// policy, metrics in CSV, a progress line, checkpoints and resume.
 
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
+#include <string_view>
 #include <string>
 #include <vector>
 
@@ -33,6 +36,12 @@ struct TrainerConfig {
   std::FILE* progress = stdout;  ///< nullptr: quiet
   bool progress_is_terminal = false;  ///< rewrite one line (carriage return) instead of printing lines
   double progress_interval = 10.0;    ///< seconds between lines when not a terminal
+  /// Write plan_ms, steps_per_s and wall_s to metrics.csv. Without them two runs with
+  /// the same seeds and thread count write identical files.
+  bool timing_columns = true;
+  /// A non-finite observation or reward drops its episode (not stored, not averaged)
+  /// and is counted; this many dropped episodes in a row stop the run with NumericError.
+  int max_dropped_in_a_row = 3;
 
   /// Throws ConfigError naming the first out-of-range value.
   void validate() const {
@@ -40,8 +49,61 @@ struct TrainerConfig {
     if (eval_every < 1) throw ConfigError("TrainerConfig: eval_every must be at least 1");
     if (eval_episodes < 0) throw ConfigError("TrainerConfig: eval_episodes must be >= 0");
     if (checkpoint_every < 0) throw ConfigError("TrainerConfig: checkpoint_every must be >= 0");
+    if (max_dropped_in_a_row < 1) throw ConfigError("TrainerConfig: max_dropped_in_a_row must be at least 1");
   }
 };
+
+/// The columns of metrics.csv (docs/configuration.md describes each).
+inline constexpr const char* metrics_header =
+    "kind,step,episode,return,eval_mpc_mean,eval_mpc_std,eval_policy_mean,eval_policy_std,"
+    "consistency_loss,reward_loss,value_loss,model_loss,model_grad_norm,policy_loss,policy_grad_norm,"
+    "kl_scale,policy_std,kl,skipped_updates,dropped_episodes,restored_weights,plan_ms,steps_per_s,wall_s";
+
+/// \brief The part of a metrics.csv text that a run resumed at `at` keeps: the header
+/// and the rows written before its checkpoint. The checkpoint follows the `train` (or
+/// `dropped`) row of its last episode, so those rows are kept up to `at.episode`; an
+/// `eval` row of the checkpoint's step came before it only when it moved `next_eval`
+/// past the step (the final evaluation). A last line without its newline (an
+/// interrupted write) is dropped. Returns "" for a text without a complete header line;
+/// throws Error naming `source` for other columns or a malformed row.
+inline std::string metrics_rows_up_to(std::string_view text, const RunState& at, const std::string& source) {
+  const std::size_t header_end = text.find('\n');
+  if (header_end == std::string_view::npos) return {};
+  if (text.substr(0, header_end) != metrics_header) {
+    throw Error(source + ": its columns are not this version's; move it away to resume into this folder");
+  }
+  std::size_t keep = header_end + 1;
+  long line = 1;
+  for (std::size_t begin = keep; begin < text.size();) {
+    const std::size_t end = text.find('\n', begin);
+    if (end == std::string_view::npos) break;  // interrupted write
+    ++line;
+    // kind, step, episode: the first three fields.
+    std::string_view row = text.substr(begin, end - begin);
+    std::string_view field[3];
+    for (auto& f : field) {
+      const std::size_t comma = row.find(',');
+      f = row.substr(0, comma);
+      row = comma == std::string_view::npos ? std::string_view() : row.substr(comma + 1);
+    }
+    auto number = [](std::string_view digits) {
+      std::int64_t v = -1;
+      const auto [ptr, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), v);
+      return ec == std::errc() && ptr == digits.data() + digits.size() && !digits.empty() ? v : -1;
+    };
+    const std::int64_t step = number(field[1]), episode = number(field[2]);
+    if (step < 0 || episode < 0) throw Error(source + ": line " + std::to_string(line) + " is not a metrics row");
+    const bool eval = field[0] == "eval";
+    if (eval ? (step < at.step || (step == at.step && at.next_eval > at.step)) : episode <= at.episode) {
+      // Rows are in step order: the first one past the checkpoint ends what is kept.
+      keep = end + 1;
+      begin = end + 1;
+    } else {
+      break;
+    }
+  }
+  return std::string(text.substr(0, keep));
+}
 
 /// Mean and standard deviation of evaluation returns.
 struct EvalResult {
@@ -76,10 +138,15 @@ class Trainer {
   std::filesystem::path metrics_path() const { return config_.output_dir / "metrics.csv"; }
 
   /// Continues from a checkpoint written by an earlier run.
-  void resume(const std::filesystem::path& checkpoint) { state_ = load_checkpoint(agent_, checkpoint); }
+  void resume(const std::filesystem::path& checkpoint) {
+    state_ = load_checkpoint(agent_, checkpoint);
+    last_checkpoint_ = state_.step;
+  }
 
-  /// Runs until total_steps (or stop_at), whole episodes at a time.
+  /// Runs until total_steps (or stop_at), whole episodes at a time. A run resumed from
+  /// its final checkpoint has nothing left to do.
   void run() {
+    if (state_.step >= config_.total_steps) return;
     open_metrics();
     start_ = Clock::now();
     start_step_ = state_.step;
@@ -87,7 +154,8 @@ class Trainer {
     while (state_.step < config_.total_steps && !(config_.stop_at >= 0 && state_.step >= config_.stop_at)) {
       if (state_.step >= state_.next_eval) evaluate_all();
       run_episode(seed_steps);
-      if (config_.checkpoint_every > 0 && !config_.output_dir.empty() &&
+      // The last episode's checkpoint is the final one, written after the final evaluation.
+      if (config_.checkpoint_every > 0 && !config_.output_dir.empty() && state_.step < config_.total_steps &&
           state_.step / config_.checkpoint_every != last_checkpoint_ / config_.checkpoint_every) {
         save();
       }
@@ -99,22 +167,32 @@ class Trainer {
   }
 
   /// Mean return of eval_episodes evaluation episodes (no exploration, not stored).
+  /// Episodes with a non-finite observation or reward are dropped (counted) and not
+  /// averaged.
   EvalResult evaluate(ActingPolicy policy) {
     std::vector<double> returns;
     for (int e = 0; e < config_.eval_episodes; ++e) {
       const std::uint64_t seed = 1'000'000'007ull + static_cast<std::uint64_t>(state_.evaluations) * 1000 + e;
       auto obs = eval_env_.reset(seed);
+      const char* bad = obs.allFinite() ? nullptr : "observation (at reset)";
       double total = 0;
-      bool first = true;
-      for (long t = 0;; ++t) {
-        const auto& d = agent_.act(obs, first, true, policy);
-        const auto res = eval_env_.step(d.action);
-        check_step(res, state_.step, "evaluation");
+      for (bool first = true; bad == nullptr; first = false) {
+        const auto* d = decide(obs, first, true, policy);
+        if (d == nullptr) {
+          bad = "action (for a finite observation)";
+          break;
+        }
+        const auto res = eval_env_.step(d->action);
+        if ((bad = non_finite(res)) != nullptr) break;
         total += res.reward;
         obs = res.observation;
-        first = false;
         if (res.terminated || res.truncated) break;
       }
+      if (bad != nullptr) {
+        drop_episode(bad, state_.step, "evaluation");
+        continue;
+      }
+      state_.dropped_in_a_row = 0;
       returns.push_back(total);
     }
     return summarize(returns);
@@ -140,24 +218,46 @@ class Trainer {
     return out;
   }
 
+  // What is not finite in a step's result ("observation", "reward"), or nullptr. The
+  // reward is checked as the float the buffer stores.
   template <typename Result>
-  static void check_step(const Result& res, long step, const char* where) {
-    if (!res.observation.allFinite()) {
-      throw NumericError(std::string("Trainer: the environment returned a non-finite observation at step ") +
-                         std::to_string(step) + " (" + where + ")");
+  static const char* non_finite(const Result& res) {
+    if (!res.observation.allFinite()) return "observation";
+    if (!std::isfinite(static_cast<float>(res.reward))) return "reward";
+    return nullptr;
+  }
+
+  // The agent's decision, or nullptr when it has no finite action for a finite
+  // observation (even after restoring its last good weights).
+  const typename AgentType::Decision* decide(const typename AgentType::Obs& obs, bool first, bool eval_mode,
+                                             ActingPolicy policy) {
+    try {
+      return &agent_.act(obs, first, eval_mode, policy);
+    } catch (const NumericError&) {
+      return nullptr;
     }
-    if (!std::isfinite(res.reward)) {
-      throw NumericError(std::string("Trainer: the environment returned a non-finite reward at step ") +
-                         std::to_string(step) + " (" + where + ")");
+  }
+
+  // Counts an episode dropped for a non-finite `what` at `step` (training episodes get a
+  // `dropped` row); too many in a row stop the run.
+  void drop_episode(const char* what, long step, const char* where, bool training = false) {
+    ++state_.dropped_episodes;
+    ++state_.dropped_in_a_row;
+    if (training) {
+      ++state_.episode;
+      agent_.check_weights();
+      write_dropped_row();
+    }
+    if (state_.dropped_in_a_row >= config_.max_dropped_in_a_row) {
+      throw NumericError("Trainer: the environment returned a non-finite " + std::string(what) + " at step " +
+                         std::to_string(step) + " (" + where + "), " + std::to_string(state_.dropped_in_a_row) +
+                         " episodes in a row; " + std::to_string(state_.dropped_episodes) + " dropped in all");
     }
   }
 
   void run_episode(long seed_steps) {
     auto obs = env_.reset(config_.env_seed + static_cast<std::uint64_t>(state_.episode));
-    if (!obs.allFinite()) {
-      throw NumericError("Trainer: the environment's reset returned a non-finite observation at step " +
-                         std::to_string(state_.step));
-    }
+    if (!obs.allFinite()) return drop_episode("observation (at reset)", state_.step, "training", true);
     episode_.begin(obs);
     EpisodeStats stats;
     double total = 0;
@@ -165,14 +265,18 @@ class Trainer {
     for (;;) {
       const bool random = state_.step <= seed_steps;
       const auto t0 = Clock::now();
-      const auto& d = agent_.act(obs, first, false, random ? ActingPolicy::random : ActingPolicy::planner);
+      const auto* d = decide(obs, first, false, random ? ActingPolicy::random : ActingPolicy::planner);
+      if (d == nullptr) return drop_episode("action (for a finite observation)", state_.step, "training", true);
       if (!random) {
         stats.plan_seconds += std::chrono::duration<double>(Clock::now() - t0).count();
         ++stats.plans;
       }
-      const auto res = env_.step(d.action);
-      check_step(res, state_.step, "training");
-      episode_.append(res.observation, d.action, static_cast<float>(res.reward), d.mean, d.std, d.value);
+      const auto res = env_.step(d->action);
+      // A non-finite result is not stored; the step and its update still count.
+      const char* bad = non_finite(res);
+      if (bad == nullptr) {
+        episode_.append(res.observation, d->action, static_cast<float>(res.reward), d->mean, d->std, d->value);
+      }
       if (state_.step == seed_steps) {
         if (agent_.buffer().num_episodes() == 0) {
           throw Error("Trainer: the seed phase (" + std::to_string(seed_steps) +
@@ -183,6 +287,7 @@ class Trainer {
         accumulate(stats, agent_.update(false));
       }
       ++state_.step;
+      if (bad != nullptr) return drop_episode(bad, state_.step - 1, "training", true);
       total += res.reward;
       obs = res.observation;
       first = false;
@@ -190,6 +295,7 @@ class Trainer {
       if (res.terminated || res.truncated) break;
     }
     agent_.add_episode(episode_);
+    state_.dropped_in_a_row = 0;
     ++state_.episode;
     train_returns_.push_back(total);
     write_train_row(total, stats);
@@ -224,25 +330,77 @@ class Trainer {
   }
 
   void save() {
-    std::filesystem::create_directories(config_.output_dir);
+    make_output_dir();
     save_checkpoint(agent_, checkpoint_path(), state_, config_.checkpoint_buffer);
     last_checkpoint_ = state_.step;
   }
 
-  // ---- metrics and progress
+  void make_output_dir() const {
+    std::error_code ec;
+    std::filesystem::create_directories(config_.output_dir, ec);
+    if (ec) throw Error("Trainer: cannot create the output folder " + config_.output_dir.string() + ": " + ec.message());
+  }
 
-  static constexpr const char* kHeader =
-      "kind,step,episode,return,eval_mpc_mean,eval_mpc_std,eval_policy_mean,eval_policy_std,"
-      "consistency_loss,reward_loss,value_loss,model_loss,model_grad_norm,policy_loss,policy_grad_norm,"
-      "kl_scale,policy_std,kl,skipped_updates,plan_ms,steps_per_s,wall_s";
+  // ---- metrics and progress
 
   void open_metrics() {
     if (config_.output_dir.empty() || metrics_.is_open()) return;
-    std::filesystem::create_directories(config_.output_dir);
-    const bool fresh = !std::filesystem::exists(metrics_path()) || state_.step == 0;
-    metrics_.open(metrics_path(), fresh ? std::ios::trunc : std::ios::app);
-    if (!metrics_) throw Error("Trainer: cannot write " + metrics_path().string());
-    if (fresh) metrics_ << kHeader << '\n';
+    make_output_dir();
+    const auto path = metrics_path();
+    bool fresh = state_.step == 0 || !std::filesystem::exists(path);
+    if (!fresh) {
+      // Resuming: drop the rows written after the checkpoint (they are run again), in a
+      // copy renamed over the file, so that an interruption here loses nothing.
+      std::ifstream in(path, std::ios::binary | std::ios::ate);
+      const std::streamoff size = in ? static_cast<std::streamoff>(in.tellg()) : -1;
+      std::string text(size > 0 ? static_cast<std::size_t>(size) : 0, '\0');
+      in.seekg(0);
+      in.read(text.data(), size);
+      if (size < 0 || in.gcount() != size) throw Error("Trainer: cannot read " + path.string());
+      const std::string kept = metrics_rows_up_to(text, state_, path.string());
+      fresh = kept.empty();
+      if (!fresh && kept.size() != text.size()) {
+        auto tmp = path;
+        tmp += ".tmp";
+        std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+        out << kept;
+        out.close();
+        std::error_code ec;
+        if (out) std::filesystem::rename(tmp, path, ec);
+        if (!out || ec) throw Error("Trainer: cannot rewrite " + path.string() + " (disk full?)");
+      }
+    }
+    metrics_.open(path, fresh ? std::ios::trunc : std::ios::app);
+    if (!metrics_) throw Error("Trainer: cannot write " + path.string());
+    if (fresh) metrics_ << metrics_header << '\n';
+    flush_metrics();
+  }
+
+  void flush_metrics() {
+    metrics_.flush();
+    if (!metrics_) throw Error("Trainer: writing " + metrics_path().string() + " failed (disk full?)");
+  }
+
+  // "skipped,dropped,restored,plan_ms,steps_per_s,wall_s" (plan_ms empty when `plan_ms` is).
+  std::string counters_and_timing(const std::string& plan_ms) const {
+    std::string out = std::to_string(agent_.skipped_updates()) + ',' + std::to_string(state_.dropped_episodes) + ',' +
+                      std::to_string(agent_.restored_weights()) + ',';
+    if (config_.timing_columns) out += plan_ms + ',' + number(rate()) + ',' + number(wall());
+    else out += ",,";
+    return out;
+  }
+
+  static std::string number(double v) {
+    std::ostringstream out;
+    out << v;
+    return out.str();
+  }
+
+  void write_dropped_row() {
+    if (!metrics_.is_open()) return;
+    metrics_ << "dropped," << state_.step << ',' << state_.episode << ",,,,,,,,,,,,,"
+             << agent_.model().scale().value() << ",,," << counters_and_timing("") << '\n';
+    flush_metrics();
   }
 
   double wall() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
@@ -260,20 +418,22 @@ class Trainer {
              << avg(s.model_norm, s.updates) << ',' << avg(s.policy, s.policy_updates) << ','
              << avg(s.policy_norm, s.policy_updates) << ',' << agent_.model().scale().value() << ','
              << avg(s.policy_std, s.policy_updates) << ',' << avg(s.kl, s.policy_updates) << ','
-             << agent_.skipped_updates() << ',' << avg(1000.0 * s.plan_seconds, s.plans) << ',' << rate()
-             << ',' << wall() << '\n';
-    metrics_.flush();
+             << counters_and_timing(avg(1000.0 * s.plan_seconds, s.plans)) << '\n';
+    flush_metrics();
   }
 
   void write_eval_row() {
     if (!metrics_.is_open()) return;
-    metrics_ << "eval," << state_.step << ',' << state_.episode << ",," << last_mpc_eval_.mean << ','
-             << last_mpc_eval_.std << ',';
-    if (config_.eval_network_policy) metrics_ << last_policy_eval_.mean << ',' << last_policy_eval_.std;
+    // An evaluation whose episodes were all dropped has no mean: empty fields.
+    auto mean_std = [this](const EvalResult& r) {
+      if (r.episodes == 0) return std::string(",");
+      return number(r.mean) + ',' + number(r.std);
+    };
+    metrics_ << "eval," << state_.step << ',' << state_.episode << ",," << mean_std(last_mpc_eval_) << ',';
+    if (config_.eval_network_policy) metrics_ << mean_std(last_policy_eval_);
     else metrics_ << ',';
-    metrics_ << ",,,,,,,," << agent_.model().scale().value() << ",,," << agent_.skipped_updates() << ",,"
-             << rate() << ',' << wall() << '\n';
-    metrics_.flush();
+    metrics_ << ",,,,,,,," << agent_.model().scale().value() << ",,," << counters_and_timing("") << '\n';
+    flush_metrics();
   }
 
   static std::string duration(double seconds) {

@@ -108,12 +108,14 @@ class ReplayBuffer {
   /// Preallocates `capacity` records (at least 2; ConfigError otherwise).
   explicit ReplayBuffer(Index capacity) : capacity_(capacity) {
     if (capacity < 2) throw ConfigError("ReplayBuffer: capacity must be at least 2 records");
-    obs_.resize(ObsDim, capacity);
-    action_.resize(ActionDim, capacity);
-    mean_.resize(ActionDim, capacity);
-    std_.resize(ActionDim, capacity);
-    reward_.resize(1, capacity);
-    value_.resize(1, capacity);
+    // Zeroed: records not yet written are saved in checkpoints too, and must not be
+    // whatever the allocator left there.
+    obs_.setZero(ObsDim, capacity);
+    action_.setZero(ActionDim, capacity);
+    mean_.setZero(ActionDim, capacity);
+    std_.setZero(ActionDim, capacity);
+    reward_.setZero(1, capacity);
+    value_.setZero(1, capacity);
   }
 
   /// Records the ring can hold.
@@ -247,12 +249,55 @@ class ReplayBuffer {
   };
   /// A copy of the ring's bookkeeping.
   State state() const { return State{head_, used_, next_id_, episodes_}; }
-  /// Restores bookkeeping taken by state(), unvalidated; the records come via for_each_block.
+  /// Why `s` cannot be the bookkeeping of a ring of `capacity` records, or nullptr when
+  /// it can: the episodes are contiguous in ring order, oldest first, end at the head,
+  /// have at least two records each, increasing ids below next_id, and `used` in all.
+  static const char* invalid_state(const State& s, Index capacity) {
+    if (capacity < 2) return "the capacity is below 2 records";
+    if (s.head < 0 || s.head >= capacity) return "the head is outside the ring";
+    Index total = 0;
+    for (std::size_t k = 0; k < s.episodes.size(); ++k) {
+      const Span& e = s.episodes[k];
+      if (e.start < 0 || e.start >= capacity) return "an episode starts outside the ring";
+      if (e.length < 2 || e.length > capacity - total) return "the episode lengths do not fit the ring";
+      total += e.length;
+      const Span* next = k + 1 < s.episodes.size() ? &s.episodes[k + 1] : nullptr;
+      const Index end = (e.start + e.length) % capacity;
+      if (next != nullptr ? next->start != end : end != s.head) return "the episodes are not contiguous";
+      if (next != nullptr ? next->id <= e.id : e.id >= s.next_id) return "the episode ids are not increasing";
+    }
+    if (total != s.used) return "the record count differs from the episodes' lengths";
+    return nullptr;
+  }
+  /// Restores bookkeeping taken by state(); the records come via for_each_block.
+  /// Throws Error (and changes nothing) when invalid_state() rejects it.
   void set_state(const State& s) {
+    if (const char* why = invalid_state(s, capacity_)) throw Error(std::string("ReplayBuffer::set_state: ") + why);
     head_ = s.head;
     used_ = s.used;
     next_id_ = s.next_id;
     episodes_ = s.episodes;
+  }
+  /// Why the stored records are unusable, or nullptr: every observation is finite, and
+  /// so are the actions and rewards of every step (reset records hold NaN there); an
+  /// expert is missing (NaN) or finite with a positive std.
+  const char* invalid_records() const {
+    for (const Span& e : episodes_) {
+      for (Index i = 0; i < e.length; ++i) {
+        const Index r = (e.start + i) % capacity_;
+        if (!obs_.col(r).allFinite()) return "an observation is not finite";
+        if (i == 0) continue;
+        if (!(action_.col(r).allFinite() && std::isfinite(reward_(0, r)))) return "an action or reward is not finite";
+        for (int k = 0; k < ActionDim; ++k) {
+          const float m = mean_(k, r), s = std_(k, r);
+          if (!(std::isnan(m) || std::isnan(s) || (std::isfinite(m) && std::isfinite(s) && s > 0))) {
+            return "a stored expert is not finite or has a std that is not positive";
+          }
+        }
+        if (std::isinf(value_(0, r))) return "a stored expert value is infinite";
+      }
+    }
+    return nullptr;
   }
 
  private:

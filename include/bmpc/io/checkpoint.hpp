@@ -13,6 +13,7 @@
 #include <map>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "bmpc/error.hpp"
@@ -99,9 +100,8 @@ class CheckpointWriter {
       write(out, static_cast<std::uint64_t>(payload_.size()));
       out.write(payload_.data(), static_cast<std::streamsize>(payload_.size()));
       write(out, fnv1a(payload_));
-      out.flush();
+      out.close();  // flushes: a full disk shows here at the latest
       if (!out) {
-        out.close();
         std::error_code ignored;
         std::filesystem::remove(tmp, ignored);
         throw Error("checkpoint: writing " + tmp.string() + " failed (disk full?)");
@@ -131,10 +131,12 @@ class CheckpointReader {
  public:
   /// Throws CheckpointError naming the path when the file is missing, truncated,
   /// corrupt, of another version, or not of `expected`'s sizes and scalar type.
-  CheckpointReader(const std::filesystem::path& path, const CheckpointHeader& expected) : path_(path.string()) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) fail("cannot open the file");
-    bytes_.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  CheckpointReader(const std::filesystem::path& path, const CheckpointHeader& expected)
+      : CheckpointReader(read_file(path), path.string(), expected) {}
+
+  /// Validates checkpoint bytes held in memory; `source` names them in errors.
+  CheckpointReader(std::vector<char> bytes, std::string source, const CheckpointHeader& expected)
+      : path_(std::move(source)), bytes_(std::move(bytes)) {
     std::size_t at = 0;
     auto take = [&](void* dst, std::size_t n) {
       if (bytes_.size() - at < n) fail("the file is truncated");
@@ -155,13 +157,15 @@ class CheckpointReader {
     if (header.scalar_bytes != expected.scalar_bytes || header.dims != expected.dims) {
       fail("it holds an agent of " + header.describe() + ", expected " + expected.describe());
     }
+    header_ = header;
     std::uint64_t size = 0;
     take(&size, 8);
-    if (bytes_.size() - at < size + 8) fail("the file is truncated");
+    // Compared so that a huge stored size cannot overflow the sum.
+    if (bytes_.size() - at < 8 || size > bytes_.size() - at - 8) fail("the file is truncated");
     const std::string_view payload(bytes_.data() + at, size);
     std::uint64_t checksum = 0;
     std::memcpy(&checksum, bytes_.data() + at + size, 8);
-    if (bytes_.size() != at + size + 8) fail("trailing bytes after the checksum");
+    if (bytes_.size() - at - 8 != size) fail("trailing bytes after the checksum");
     if (fnv1a(payload) != checksum) fail("checksum mismatch: the file is corrupt");
     // Sections: [u32 name length][name][u64 byte length][bytes].
     std::size_t p = 0;
@@ -177,10 +181,18 @@ class CheckpointReader {
       std::memcpy(&len, payload.data() + p, 8);
       p += 8;
       if (payload.size() - p < len) fail("malformed section " + name);
-      sections_[name] = payload.substr(p, len);
+      if (!sections_.emplace(name, payload.substr(p, len)).second) fail("section '" + name + "' appears twice");
       p += len;
     }
   }
+
+  // Sections are views into the reader's own bytes: moving keeps them valid, copying would not.
+  CheckpointReader(const CheckpointReader&) = delete;
+  CheckpointReader& operator=(const CheckpointReader&) = delete;
+  CheckpointReader(CheckpointReader&&) = default;  ///< moves the bytes and their views
+
+  /// The header read (equal to the one the reader expected).
+  const CheckpointHeader& header() const noexcept { return header_; }
 
   /// Whether section `name` exists.
   bool has(const std::string& name) const { return sections_.count(name) != 0; }
@@ -213,7 +225,20 @@ class CheckpointReader {
   }
 
  private:
+  static std::vector<char> read_file(const std::filesystem::path& path) {
+    std::ifstream in(path, std::ios::binary | std::ios::ate);
+    if (!in) throw CheckpointError("checkpoint " + path.string() + ": cannot open the file");
+    const std::streamoff size = in.tellg();
+    if (size < 0) throw CheckpointError("checkpoint " + path.string() + ": cannot read the file");
+    std::vector<char> bytes(static_cast<std::size_t>(size));
+    in.seekg(0);
+    in.read(bytes.data(), size);
+    if (in.gcount() != size) throw CheckpointError("checkpoint " + path.string() + ": reading the file failed");
+    return bytes;
+  }
+
   std::string path_;
+  CheckpointHeader header_;
   std::vector<char> bytes_;
   std::map<std::string, std::string_view> sections_;
 };

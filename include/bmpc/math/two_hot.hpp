@@ -72,8 +72,10 @@ class TwoHot {
   Code<S> encode(S x) const noexcept {
     const S s = std::clamp(symlog(x), static_cast<S>(vmin_), static_cast<S>(vmax_));
     const S u = (s - static_cast<S>(vmin_)) / static_cast<S>(bin_size());
-    int k = static_cast<int>(std::floor(u));
-    k = std::clamp(k, 0, Bins - 1);
+    // Clamped before the conversion: a NaN target (an update about to be skipped)
+    // must not reach the float-to-int cast, which is undefined for it.
+    const S lower = std::floor(u);
+    const int k = lower >= S(1) ? (lower < S(Bins - 1) ? static_cast<int>(lower) : Bins - 1) : 0;
     return {k, (k + 1) % Bins, u - static_cast<S>(k)};
   }
 

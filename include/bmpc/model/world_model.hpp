@@ -265,10 +265,16 @@ class WorldModel {
   const nn::Arena<S>& target_value_params() const noexcept { return target_value_; }
   /// Adam state of the encoder parameters (lr × enc_lr_scale).
   nn::AdamState<S>& encoder_adam() noexcept { return encoder_adam_; }
+  /// Adam state of the encoder parameters (lr × enc_lr_scale).
+  const nn::AdamState<S>& encoder_adam() const noexcept { return encoder_adam_; }
   /// Adam state of the rest of the model arena (dynamics, reward, values).
   nn::AdamState<S>& rest_adam() noexcept { return rest_adam_; }
+  /// Adam state of the rest of the model arena (dynamics, reward, values).
+  const nn::AdamState<S>& rest_adam() const noexcept { return rest_adam_; }
   /// Adam state of the policy.
   nn::AdamState<S>& policy_adam() noexcept { return policy_adam_; }
+  /// Adam state of the policy.
+  const nn::AdamState<S>& policy_adam() const noexcept { return policy_adam_; }
 
   /// Parameters of value member `q` (0 ≤ q < num_q) inside the model arena.
   S* value_params(int q) noexcept { return params_.data() + value_offset + q * Value::param_count; }

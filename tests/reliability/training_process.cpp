@@ -1,0 +1,35 @@
+// A training process for the kill test: trains the small point-mass agent into a
+// folder, resuming from the folder's checkpoint when there is one, with a checkpoint
+// at every episode end (so that kills often land inside a save).
+//
+//   bmpc_training_process <folder> <steps> <threads>
+
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+
+#include "reliability/support.hpp"
+
+int main(int argc, char** argv) {
+  if (argc != 4) {
+    std::fprintf(stderr, "usage: %s <folder> <steps> <threads>\n", argv[0]);
+    return 2;
+  }
+  try {
+    const std::filesystem::path out = argv[1];
+    const long steps = std::atol(argv[2]);
+    const int threads = std::atoi(argv[3]);
+    using namespace reliability;
+    bmpc::Agent<bmpc::PointMass, kDims> agent(light_config(threads), steps);
+    bmpc::PointMass train_env, eval_env;
+    bmpc::TrainerConfig run = quiet_run(steps, out);
+    run.checkpoint_every = 1;
+    bmpc::Trainer<bmpc::PointMass, kDims> trainer(agent, train_env, eval_env, run);
+    if (std::filesystem::exists(trainer.checkpoint_path())) trainer.resume(trainer.checkpoint_path());
+    trainer.run();
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 1;
+  }
+}
