@@ -16,6 +16,8 @@ option(BMPC_BUILD_EXAMPLES "Build the bmpc examples" ${bmpc_is_top_level})
 option(BMPC_BUILD_BENCHMARKS "Build the bmpc benchmarks" ${bmpc_is_top_level})
 option(BMPC_NATIVE "Compile the tests, examples and benchmarks with -O3 -march=native" ON)
 option(BMPC_INSTALL "Generate the install target" ${bmpc_is_top_level})
+option(BMPC_SANITIZE "Build everything here with AddressSanitizer, UndefinedBehaviorSanitizer and Eigen's assertions" OFF)
+option(BMPC_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
 
 if(bmpc_is_top_level AND NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -66,8 +68,15 @@ if(BMPC_NATIVE)
   target_compile_options(bmpc_build_options INTERFACE -O3 -march=native)
 endif()
 
+# Every target of this project, the MuJoCo tasks included: any error stops the program
+# (no recovery), and assertions (Eigen's bounds and size checks) are on.
+if(BMPC_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -UNDEBUG)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 # Examples first: the tests also cover the MuJoCo tasks the examples build.
-if(BMPC_BUILD_TESTS)
+if(BMPC_BUILD_TESTS OR BMPC_BUILD_FUZZERS)
   enable_testing()
 endif()
 if(BMPC_BUILD_EXAMPLES)
@@ -78,4 +87,7 @@ if(BMPC_BUILD_TESTS)
 endif()
 if(BMPC_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
+endif()
+if(BMPC_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()

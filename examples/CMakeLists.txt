@@ -1,4 +1,8 @@
 # Every example is also registered as a test (with a short run), so examples cannot rot.
+# The sanitizer build (BMPC_SANITIZE) leaves these out: their runs use the spec's full
+# planner, tens of minutes under the sanitizers; the library code they call has its
+# own tests there. It keeps the MuJoCo tasks and their tests.
+if(NOT BMPC_SANITIZE)
 add_executable(bmpc_fit_function fit_function/main.cpp)
 target_link_libraries(bmpc_fit_function PRIVATE bmpc::bmpc bmpc_build_options)
 if(BMPC_BUILD_TESTS)
@@ -29,6 +33,8 @@ if(BMPC_BUILD_TESTS)
   set_tests_properties("example: deploy" PROPERTIES PASS_REGULAR_EXPRESSION "MPC planner .*median")
   add_test(NAME "example: custom_env" COMMAND bmpc_custom_env --steps 600 --light --out ${CMAKE_CURRENT_BINARY_DIR}/custom_env_test)
   set_tests_properties("example: custom_env" PROPERTIES PASS_REGULAR_EXPRESSION "network policy on a new set point")
+endif()
+
 endif()
 
 # DeepMind Control tasks in MuJoCo, and the bmpc-train / bmpc-eval programs.

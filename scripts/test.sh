@@ -1,11 +1,44 @@
 #!/usr/bin/env bash
-# Installs what is missing, builds everything in Release and runs the whole test suite.
+# Installs what is missing, then builds and runs the whole test suite in three builds:
+#   release   everything in Release (build/release)
+#   sanitize  the library's tests and the MuJoCo tasks' under AddressSanitizer +
+#             UndefinedBehaviorSanitizer with Eigen's assertions on (build/sanitize)
+#   fuzz      the libFuzzer targets with clang, each fuzzing for 60 s (build/fuzz)
+# BMPC_TEST_STAGES picks some (default: all three); extra arguments go to the release ctest.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 
-bmpc_require_packages
+stages="${BMPC_TEST_STAGES:-release sanitize fuzz}"
+case " $stages " in
+  *" fuzz "*) bmpc_require_packages clang-14 libclang-rt-14-dev ;;  # libFuzzer
+  *) bmpc_require_packages ;;
+esac
 # bmpc-train/bmpc-eval with the one agent their tests use (pendulum size, cpu preset).
-bmpc_build -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=ON \
-  -DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES=3x1
-echo "== running the test suite"
-cd "$BMPC_BUILD_DIR"
-ctest --output-on-failure -j "$BMPC_JOBS" "$@"
+dmc=(-DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES=3x1)
+
+run_stage() {
+  echo "== running the $1 tests"
+  (cd "$BMPC_BUILD_DIR" && ctest --output-on-failure -j "$BMPC_JOBS" "${@:2}")
+}
+
+for stage in $stages; do
+  case "$stage" in
+    release)
+      BMPC_BUILD_DIR="$BMPC_ROOT/build/release"
+      bmpc_build -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=ON "${dmc[@]}"
+      run_stage release "$@" ;;
+    sanitize)
+      BMPC_BUILD_DIR="$BMPC_ROOT/build/sanitize"
+      # The MuJoCo tasks without agents: bmpc-train's runs use the spec's full planner,
+      # too slow under the sanitizers (their library code is tested there on its own).
+      bmpc_build -DBMPC_SANITIZE=ON -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF \
+        -DBMPC_INSTALL=OFF -DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES=""
+      run_stage sanitize ;;
+    fuzz)
+      BMPC_BUILD_DIR="$BMPC_ROOT/build/fuzz"
+      bmpc_build -DCMAKE_CXX_COMPILER=clang++-14 -DBMPC_BUILD_FUZZERS=ON -DBMPC_BUILD_TESTS=OFF \
+        -DBMPC_BUILD_EXAMPLES=OFF -DBMPC_BUILD_BENCHMARKS=OFF -DBMPC_INSTALL=OFF
+      # The fuzzers side by side, one core each, after the seed corpus is written.
+      run_stage fuzz ;;
+    *) echo "error: unknown stage '$stage' in BMPC_TEST_STAGES (known: release sanitize fuzz)" >&2; exit 2 ;;
+  esac
+done

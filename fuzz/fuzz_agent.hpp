@@ -1,0 +1,30 @@
+#pragma once
+// The agent the checkpoint fuzzer loads into and the seed program saves: the point mass
+// with the smallest sizes that still have every section, so that inputs stay short.
+
+#include "bmpc/agent.hpp"
+#include "bmpc/env/point_mass.hpp"
+
+namespace fuzz {
+
+inline constexpr bmpc::Dims kDims{.obs = 4, .action = 2, .latent = 8, .mlp = 8, .enc = 8, .num_bins = 5};
+inline constexpr long kSteps = 200;  // run length: 4 episodes of 50 steps
+using FuzzAgent = bmpc::Agent<bmpc::PointMass, kDims>;
+
+inline bmpc::AgentConfig config() {
+  bmpc::AgentConfig c;
+  c.episode_length = 50;
+  c.seed_steps = 100;
+  c.batch_size = 8;
+  c.reanalyze_batch_size = 2;
+  c.planner.num_samples = 16;
+  c.planner.num_elites = 4;
+  c.planner.num_pi_trajs = 2;
+  c.planner.iterations = 2;
+  c.planner.threads = 1;
+  return c;
+}
+
+inline bmpc::io::CheckpointHeader header() { return bmpc::io::CheckpointHeader::of(kDims, sizeof(float)); }
+
+}  // namespace fuzz
