@@ -129,7 +129,9 @@ class Agent {
 
   /// Chooses an action for `obs`. `first_step`: the episode's first step (no warm
   /// start). `eval_mode`: no exploration noise (planner: a = a*; network: a = tanh μ).
-  /// Throws NumericError for a non-finite observation. Allocates nothing.
+  /// A non-finite action restores the last good weights (if they had gone non-finite)
+  /// and chooses again. Throws NumericError for a non-finite observation, or when no
+  /// finite action comes out. Allocates nothing.
   const Decision& act(const Obs& obs, bool first_step, bool eval_mode,
                       ActingPolicy policy = ActingPolicy::planner) {
     if (!obs.allFinite()) throw NumericError("Agent::act: the observation is not finite");
