@@ -19,6 +19,7 @@
 #include "bmpc/agent/checkpoint.hpp"
 #include "bmpc/env/environment.hpp"
 #include "bmpc/error.hpp"
+#include "bmpc/io/file.hpp"
 
 namespace bmpc {
 
@@ -189,7 +190,7 @@ class Trainer {
         if (res.terminated || res.truncated) break;
       }
       if (bad != nullptr) {
-        drop_episode(bad, state_.step, "evaluation");
+        drop_episode(bad, state_.step, false);
         continue;
       }
       state_.dropped_in_a_row = 0;
@@ -240,7 +241,7 @@ class Trainer {
 
   // Counts an episode dropped for a non-finite `what` at `step` (training episodes get a
   // `dropped` row); too many in a row stop the run.
-  void drop_episode(const char* what, long step, const char* where, bool training = false) {
+  void drop_episode(const char* what, long step, bool training) {
     ++state_.dropped_episodes;
     ++state_.dropped_in_a_row;
     if (training) {
@@ -250,14 +251,14 @@ class Trainer {
     }
     if (state_.dropped_in_a_row >= config_.max_dropped_in_a_row) {
       throw NumericError("Trainer: the environment returned a non-finite " + std::string(what) + " at step " +
-                         std::to_string(step) + " (" + where + "), " + std::to_string(state_.dropped_in_a_row) +
+                         std::to_string(step) + (training ? " (training), " : " (evaluation), ") + std::to_string(state_.dropped_in_a_row) +
                          " episodes in a row; " + std::to_string(state_.dropped_episodes) + " dropped in all");
     }
   }
 
   void run_episode(long seed_steps) {
     auto obs = env_.reset(config_.env_seed + static_cast<std::uint64_t>(state_.episode));
-    if (!obs.allFinite()) return drop_episode("observation (at reset)", state_.step, "training", true);
+    if (!obs.allFinite()) return drop_episode("observation (at reset)", state_.step, true);
     episode_.begin(obs);
     EpisodeStats stats;
     double total = 0;
@@ -266,7 +267,7 @@ class Trainer {
       const bool random = state_.step <= seed_steps;
       const auto t0 = Clock::now();
       const auto* d = decide(obs, first, false, random ? ActingPolicy::random : ActingPolicy::planner);
-      if (d == nullptr) return drop_episode("action (for a finite observation)", state_.step, "training", true);
+      if (d == nullptr) return drop_episode("action (for a finite observation)", state_.step, true);
       if (!random) {
         stats.plan_seconds += std::chrono::duration<double>(Clock::now() - t0).count();
         ++stats.plans;
@@ -287,7 +288,7 @@ class Trainer {
         accumulate(stats, agent_.update(false));
       }
       ++state_.step;
-      if (bad != nullptr) return drop_episode(bad, state_.step - 1, "training", true);
+      if (bad != nullptr) return drop_episode(bad, state_.step - 1, true);
       total += res.reward;
       obs = res.observation;
       first = false;
@@ -351,23 +352,13 @@ class Trainer {
     if (!fresh) {
       // Resuming: drop the rows written after the checkpoint (they are run again), in a
       // copy renamed over the file, so that an interruption here loses nothing.
-      std::ifstream in(path, std::ios::binary | std::ios::ate);
-      const std::streamoff size = in ? static_cast<std::streamoff>(in.tellg()) : -1;
-      std::string text(size > 0 ? static_cast<std::size_t>(size) : 0, '\0');
-      in.seekg(0);
-      in.read(text.data(), size);
-      if (size < 0 || in.gcount() != size) throw Error("Trainer: cannot read " + path.string());
+      const auto bytes = io::read_file(path);
+      if (!bytes) throw Error("Trainer: cannot read " + path.string());
+      const std::string_view text(bytes->data(), bytes->size());
       const std::string kept = metrics_rows_up_to(text, state_, path.string());
       fresh = kept.empty();
       if (!fresh && kept.size() != text.size()) {
-        auto tmp = path;
-        tmp += ".tmp";
-        std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-        out << kept;
-        out.close();
-        std::error_code ec;
-        if (out) std::filesystem::rename(tmp, path, ec);
-        if (!out || ec) throw Error("Trainer: cannot rewrite " + path.string() + " (disk full?)");
+        io::write_file_atomically(path, "Trainer", [&](std::ostream& out) { out << kept; });
       }
     }
     metrics_.open(path, fresh ? std::ios::trunc : std::ios::app);

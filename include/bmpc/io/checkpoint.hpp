@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "bmpc/error.hpp"
+#include "bmpc/io/file.hpp"
 #include "bmpc/model/dims.hpp"
 
 namespace bmpc {
@@ -88,11 +89,7 @@ class CheckpointWriter {
   /// Writes `path` + ".tmp", then renames it to `path`: an interrupted save leaves the
   /// previous checkpoint as it was. Throws bmpc::Error when the file cannot be written.
   void save(const std::filesystem::path& path) const {
-    std::filesystem::path tmp = path;
-    tmp += ".tmp";
-    {
-      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-      if (!out) throw Error("checkpoint: cannot open " + tmp.string() + " for writing");
+    write_file_atomically(path, "checkpoint", [this](std::ostream& out) {
       out.write(checkpoint_magic, sizeof(checkpoint_magic));
       write(out, header_.version);
       write(out, header_.scalar_bytes);
@@ -100,16 +97,7 @@ class CheckpointWriter {
       write(out, static_cast<std::uint64_t>(payload_.size()));
       out.write(payload_.data(), static_cast<std::streamsize>(payload_.size()));
       write(out, fnv1a(payload_));
-      out.close();  // flushes: a full disk shows here at the latest
-      if (!out) {
-        std::error_code ignored;
-        std::filesystem::remove(tmp, ignored);
-        throw Error("checkpoint: writing " + tmp.string() + " failed (disk full?)");
-      }
-    }
-    std::error_code ec;
-    std::filesystem::rename(tmp, path, ec);
-    if (ec) throw Error("checkpoint: cannot rename " + tmp.string() + " to " + path.string() + ": " + ec.message());
+    });
   }
 
  private:
@@ -118,7 +106,7 @@ class CheckpointWriter {
     payload_.append(reinterpret_cast<const char*>(&v), sizeof(T));
   }
   template <typename T>
-  static void write(std::ofstream& out, T v) {
+  static void write(std::ostream& out, T v) {
     out.write(reinterpret_cast<const char*>(&v), sizeof(T));
   }
 
@@ -226,15 +214,9 @@ class CheckpointReader {
 
  private:
   static std::vector<char> read_file(const std::filesystem::path& path) {
-    std::ifstream in(path, std::ios::binary | std::ios::ate);
-    if (!in) throw CheckpointError("checkpoint " + path.string() + ": cannot open the file");
-    const std::streamoff size = in.tellg();
-    if (size < 0) throw CheckpointError("checkpoint " + path.string() + ": cannot read the file");
-    std::vector<char> bytes(static_cast<std::size_t>(size));
-    in.seekg(0);
-    in.read(bytes.data(), size);
-    if (in.gcount() != size) throw CheckpointError("checkpoint " + path.string() + ": reading the file failed");
-    return bytes;
+    auto bytes = io::read_file(path);
+    if (!bytes) throw CheckpointError("checkpoint " + path.string() + ": cannot open or read the file");
+    return std::move(*bytes);
   }
 
   std::string path_;
