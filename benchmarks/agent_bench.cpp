@@ -1,6 +1,7 @@
-// The hot paths of BMPC at the spec defaults: one acting plan (1M and small presets,
+// The hot paths of BMPC at docs/algorithm.md's defaults: one acting plan (1M and small presets,
 // obs 24 / action 6), one reanalysis plan of 60 observations, one full update at batch
-// 256, and one network-policy forward for a single observation; planning with 1 and 2
+// 256, and one network-policy forward for a single observation (in the model and in
+// the deployed bmpc::Policy); planning with 1 and 2
 // threads. GFLOP/s counts the matrix products of the networks (2 · in · out per sample
 // and layer forward, 3× for forward + backward); `of_ceiling` divides it by plain Eigen
 // products of the same kind on as many threads, measured once at the start of the run.
@@ -67,18 +68,27 @@ double plan_flops(const MppiConfig& c, Index observations) {
   return observations * (c.iterations_for(M::action_dim) * per_iteration + prior + flops<typename M::Encoder>(1));
 }
 
+// A model with the initialisation of docs/algorithm.md §1.4.
+template <Dims D>
+Model<D> initialised_model() {
+  Model<D> model(ModelConfig{.discount = 0.99});
+  Rng rng(1);
+  model.initialize(rng);
+  return model;
+}
+
 template <Dims D>
 void BM_plan_acting(benchmark::State& state) {
-  using Model = WorldModel<D>;
+  using Model = bmpc::Model<D>;
   const int threads = static_cast<int>(state.range(0));
-  Model model(ModelConfig{}, 1);
+  const Model model = initialised_model<D>();
   MppiConfig config;
-  config.threads = threads;
-  Mppi<Model> planner(model, config, 1, 2);
+  ThreadPool pool(threads);
+  Mppi<Model> planner(model, config, pool, 1, 2);
   nn::Batch<float, D.obs> obs = nn::Batch<float, D.obs>::Random(D.obs, 1);
   bool first = true;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(planner.plan(model, obs, first, false).action.data());
+    benchmark::DoNotOptimize(planner.plan(model, obs, {.first_step = first}).action.data());
     first = false;
   }
   report(state, plan_flops<Model>(config, 1), threads);
@@ -86,13 +96,13 @@ void BM_plan_acting(benchmark::State& state) {
 
 template <Dims D>
 void BM_plan_reanalysis(benchmark::State& state) {
-  using Model = WorldModel<D>;
+  using Model = bmpc::Model<D>;
   const int threads = static_cast<int>(state.range(0));
   constexpr Index n = 60;
-  Model model(ModelConfig{}, 1);
+  const Model model = initialised_model<D>();
   MppiConfig config;
-  config.threads = threads;
-  Mppi<Model> planner(model, config, n, 2);
+  ThreadPool pool(threads);
+  Mppi<Model> planner(model, config, pool, n, 2);
   nn::Batch<float, D.obs> obs = nn::Batch<float, D.obs>::Random(D.obs, n);
   nn::Batch<float, D.action> mean(D.action, n), std(D.action, n);
   nn::Batch<float, 1> value(1, n);
@@ -105,9 +115,8 @@ void BM_plan_reanalysis(benchmark::State& state) {
 
 template <Dims D>
 void BM_update(benchmark::State& state) {
-  using Model = WorldModel<D>;
-  using M = Model;
-  Model model(ModelConfig{}, 1);
+  using M = Learner<D>;
+  M model(ModelConfig{.discount = 0.99}, LearnerConfig{}, 1);
   const int h = 3;
   const Index b = 256, n = h * b;
   TrainingBatch<D, float> batch;
@@ -132,8 +141,8 @@ void BM_update(benchmark::State& state) {
 
 template <Dims D>
 void BM_policy_forward(benchmark::State& state) {
-  using Model = WorldModel<D>;
-  Model model(ModelConfig{}, 1);
+  using Model = bmpc::Model<D>;
+  const Model model = initialised_model<D>();
   auto ws = model.make_workspace(1);
   nn::Batch<float, D.obs> obs = nn::Batch<float, D.obs>::Random(D.obs, 1);
   nn::Batch<float, D.latent> z(D.latent, 1);
@@ -144,6 +153,16 @@ void BM_policy_forward(benchmark::State& state) {
     benchmark::DoNotOptimize(action.data());
   }
   report(state, flops<typename Model::Encoder>(1) + flops<typename Model::Policy>(1), 1);
+}
+
+// The deployed network policy (bmpc::Policy): the same forward without the agent.
+template <Dims D>
+void BM_deployed_policy(benchmark::State& state) {
+  Policy<D> policy(initialised_model<D>());
+  const typename Policy<D>::Obs obs = Policy<D>::Obs::Random();
+  for (auto _ : state) benchmark::DoNotOptimize(policy.act(obs).data());
+  report(state, flops<typename Policy<D>::Encoder>(1) + flops<typename Policy<D>::PolicyNet>(1), 1);
+  state.counters["resident_KiB"] = static_cast<double>(policy.resident_bytes()) / 1024.0;
 }
 
 constexpr Dims k1M = Preset1M<24, 6>;
@@ -157,5 +176,7 @@ BENCHMARK_TEMPLATE(BM_update, k1M)->Unit(benchmark::kMillisecond)->UseRealTime()
 BENCHMARK_TEMPLATE(BM_update, kSmall)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_policy_forward, k1M)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_policy_forward, kSmall)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_deployed_policy, k1M)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_deployed_policy, kSmall)->Unit(benchmark::kMicrosecond);
 
 }  // namespace

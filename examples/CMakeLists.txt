@@ -28,9 +28,15 @@ target_link_libraries(bmpc_deploy PRIVATE bmpc::bmpc bmpc_build_options Threads:
 add_executable(bmpc_custom_env custom_env/main.cpp)
 target_link_libraries(bmpc_custom_env PRIVATE bmpc::bmpc bmpc_build_options Threads::Threads)
 
+add_executable(bmpc_hand_model hand_model/main.cpp)
+target_link_libraries(bmpc_hand_model PRIVATE bmpc::bmpc bmpc_build_options Threads::Threads)
+
 if(BMPC_BUILD_TESTS)
-  add_test(NAME "example: deploy" COMMAND bmpc_deploy --policy-steps 500 --planner-steps 20 --threads 1)
-  set_tests_properties("example: deploy" PROPERTIES PASS_REGULAR_EXPRESSION "MPC planner .*median")
+  add_test(NAME "example: deploy" COMMAND bmpc_deploy --policy-steps 500 --planner-steps 20 --threads 1 --episodes 1)
+  set_tests_properties("example: deploy" PROPERTIES PASS_REGULAR_EXPRESSION
+    "network policy .*median.*MPC planner, full .*median.*MPC planner, [0-9.]+ ms .*MPPI iterations mean.*returns over 1 episodes")
+  add_test(NAME "example: hand_model" COMMAND bmpc_hand_model --steps 60)
+  set_tests_properties("example: hand_model" PROPERTIES PASS_REGULAR_EXPRESSION "discounted cost: MPPI [0-9.]+, clipped LQR")
   add_test(NAME "example: custom_env" COMMAND bmpc_custom_env --steps 600 --light --out ${CMAKE_CURRENT_BINARY_DIR}/custom_env_test)
   set_tests_properties("example: custom_env" PROPERTIES PASS_REGULAR_EXPRESSION "network policy on a new set point")
 endif()

@@ -1,12 +1,17 @@
-// libFuzzer target: the command lines of bmpc-train and bmpc-eval and the run.txt that
-// bmpc-eval reads. The first byte picks one; the rest is the text (for a command line,
-// one argument per line). A command line is either accepted, with every value in its
-// range, or rejected with CLI11's ParseError and a message; run.txt never fails.
+// libFuzzer target: the command lines of bmpc-train and bmpc-eval and the configuration
+// text that checkpoints record. The first byte picks one; the rest is the text (for a
+// command line, one argument per line). A command line is either accepted, with every
+// value in its range, or rejected with CLI11's ParseError and a message; configuration
+// text is either read or rejected with a ConfigError that names the source.
 
 #include <cstdint>
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include <bmpc/agent/config.hpp>
+#include <bmpc/io/config_text.hpp>
+#include <cstring>
 
 #include "programs/cli.hpp"
 
@@ -61,10 +66,17 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       break;
     }
     default: {
-      programs::EvalOptions o;
-      std::istringstream in(text);
-      programs::read_run_text(in, o);
-      check(o.task.find('\n') == std::string::npos && o.preset.find('\n') == std::string::npos);
+      bmpc::AgentConfig c;
+      try {
+        bmpc::io::config_from_text(text, c, "fuzz");
+      } catch (const bmpc::ConfigError& e) {
+        check(std::strncmp(e.what(), "fuzz: ", 6) == 0);
+        return 0;
+      }
+      // Read: what it says writes back and reads again to the same configuration.
+      bmpc::AgentConfig again;
+      bmpc::io::config_from_text(bmpc::io::config_to_text(c), again, "again");
+      check(again == c);
       break;
     }
   }

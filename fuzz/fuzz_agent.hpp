@@ -9,7 +9,7 @@ namespace fuzz {
 
 inline constexpr bmpc::Dims kDims{.obs = 4, .action = 2, .latent = 8, .mlp = 8, .enc = 8, .num_bins = 5};
 inline constexpr long kSteps = 200;  // run length: 4 episodes of 50 steps
-using FuzzAgent = bmpc::Agent<bmpc::PointMass, kDims>;
+using FuzzAgent = bmpc::Agent<kDims>;
 
 inline bmpc::AgentConfig config() {
   bmpc::AgentConfig c;
@@ -21,10 +21,9 @@ inline bmpc::AgentConfig config() {
   c.planner.num_elites = 4;
   c.planner.num_pi_trajs = 2;
   c.planner.iterations = 2;
-  c.planner.threads = 1;
   return c;
 }
 
-inline bmpc::io::CheckpointHeader header() { return bmpc::io::CheckpointHeader::of(kDims, sizeof(float)); }
+inline bmpc::io::FileHeader header() { return bmpc::io::FileHeader::of(bmpc::io::FileKind::checkpoint, kDims, sizeof(float)); }
 
 }  // namespace fuzz

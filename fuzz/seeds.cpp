@@ -29,10 +29,12 @@ int main(int argc, char** argv) {
     run.checkpoint_every = 100;
     run.output_dir = out / "run";
     run.progress = nullptr;
-    bmpc::Trainer<bmpc::PointMass, fuzz::kDims> trainer(agent, env, env, run);
+    bmpc::Trainer trainer(agent, env, env, run);
     trainer.run();
     fs::copy_file(trainer.checkpoint_path(), out / "checkpoint" / "with_buffer.bin", fs::copy_options::overwrite_existing);
-    bmpc::save_checkpoint(agent, out / "checkpoint" / "without_buffer.bin", trainer.state(), false);
+    run.checkpoint_buffer = false;
+    bmpc::save_training_checkpoint(agent, run, trainer.state(), out / "checkpoint" / "without_buffer.bin");
+    fs::copy_file(trainer.policy_path(), out / "checkpoint" / "policy.bin", fs::copy_options::overwrite_existing);
 
     std::ifstream in(trainer.metrics_path(), std::ios::binary);
     const std::string csv{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};

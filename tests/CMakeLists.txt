@@ -29,7 +29,7 @@ bmpc_add_test(nn_tests
   nn/mlp_test.cpp
   nn/optim_test.cpp)
 find_package(nlohmann_json 3 REQUIRED)
-bmpc_add_test(model_tests model/golden_test.cpp model/world_model_test.cpp)
+bmpc_add_test(model_tests model/golden_test.cpp model/learner_test.cpp)
 target_link_libraries(model_tests PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(model_tests PRIVATE
   BMPC_GOLDEN_FILE="${CMAKE_CURRENT_SOURCE_DIR}/data/bmpc_tiny.json")
@@ -62,6 +62,7 @@ target_link_libraries(bmpc_header_check PRIVATE bmpc_test_options)
 # Compile-error tests: each failing case must fail with the stated message, and its
 # twin (the same file without BMPC_COMPILE_FAIL) must compile.
 set(compile_includes "${PROJECT_SOURCE_DIR}/include|$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,|>")
+# Extra arguments are compiler definitions of the failing case (e.g. which member to drop).
 function(bmpc_add_compile_test name source regex)
   foreach(mode fail pass)
     add_test(NAME "compile_${mode}: ${name}"
@@ -71,6 +72,7 @@ function(bmpc_add_compile_test name source regex)
         -DSOURCE=${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/${source}
         -DEXPECT=${mode}
         -DREGEX=${regex}
+        -DDEFINES=${ARGN}
         -P ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/check.cmake)
   endforeach()
 endfunction()
@@ -78,10 +80,17 @@ bmpc_add_compile_test(mlp_widths_must_chain mlp_widths.cpp
   "consecutive layers do not chain: a layer's out_dim must equal the next layer's in_dim")
 bmpc_add_compile_test(simnorm_width_must_divide simnorm_width.cpp
   "the layer width must be a multiple of the SimNorm group size")
-bmpc_add_compile_test(agent_sizes_must_match agent_env_sizes.cpp
-  "the environment's obs_dim differs from Dims::obs")
-bmpc_add_compile_test(agent_needs_an_environment agent_not_environment.cpp
+bmpc_add_compile_test(trainer_sizes_must_match trainer_env_sizes.cpp
+  "the environment's obs_dim differs from the agent's Dims::obs")
+bmpc_add_compile_test(trainer_needs_an_environment trainer_not_environment.cpp
   "the environment type needs `StepResult<obs_dim> step(const ActionVector<action_dim>&)`")
+bmpc_add_compile_test(planning_model_needs_a_discount planning_model_members.cpp
+  "a planning model needs `double discount() const`" BMPC_MISSING=1)
+bmpc_add_compile_test(planning_model_needs_next planning_model_members.cpp
+  "a planning model needs `void next(ConstRef<latent_dim> z, ConstRef<action_dim> a, Ref<latent_dim> z_next, Workspace&) const`"
+  BMPC_MISSING=2)
+bmpc_add_compile_test(planning_model_needs_a_terminal_value planning_model_members.cpp
+  "a planning model needs a terminal value" BMPC_MISSING=3)
 
 # The installed package works for a consumer that uses find_package(bmpc).
 add_test(NAME "package: install and find_package"
@@ -98,7 +107,7 @@ add_test(NAME "package: install and find_package"
 find_program(DOXYGEN doxygen REQUIRED)
 add_test(NAME "docs: doxygen without warnings"
   COMMAND ${CMAKE_COMMAND} -DDOXYGEN=${DOXYGEN} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
-    -P ${CMAKE_CURRENT_SOURCE_DIR}/doxygen/check.cmake)
+    -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/doxygen -P ${CMAKE_CURRENT_SOURCE_DIR}/doxygen/check.cmake)
 
 # Its own executable: it replaces the global allocation functions to count them.
 bmpc_add_test(allocation_tests planning/no_allocation_test.cpp)
@@ -109,7 +118,9 @@ bmpc_add_test(planning_tests planning/mppi_test.cpp)
 target_link_libraries(planning_tests PRIVATE Threads::Threads)
 
 bmpc_add_test(env_tests env/environment_test.cpp buffer/replay_buffer_test.cpp)
-bmpc_add_test(agent_tests agent/agent_test.cpp)
+bmpc_add_test(agent_tests agent/agent_test.cpp agent/trainer_test.cpp io/config_text_test.cpp)
+bmpc_add_test(deploy_tests deploy/deploy_test.cpp)
+target_link_libraries(deploy_tests PRIVATE Threads::Threads)
 target_link_libraries(agent_tests PRIVATE Threads::Threads)
 # The sanitizer build runs the short learning test only (the full one takes tens of
 # minutes there).

@@ -63,8 +63,9 @@ class DcMotorServo {
   double theta_ = 0, omega_ = 0, current_ = 0, target_ = 0;
 };
 
-// Step 2: episodes. BMPC needs them to end; a time limit of 100 control steps (2 s).
-using Servo = bmpc::TimeLimit<DcMotorServo>;
+// Step 2: episodes. BMPC learns from whole episodes; the servo never ends one, so the
+// agent's episode length (step 4) is its time limit: 100 control steps, 2 s.
+using Servo = DcMotorServo;
 static_assert(bmpc::Environment<Servo>);
 
 // Step 3: the sizes. A preset fixes the network widths; the observation and action
@@ -86,35 +87,38 @@ int main(int argc, char** argv) try {
     }
   }
 
-  // Step 4: the agent. Every default is the spec's; only what depends on the task is
-  // set here (the episode length sets the discount and the seed phase).
+  // Step 4: the agent. Every default is docs/algorithm.md's; only what depends on the
+  // task is set here (the episode length sets the discount, the seed phase and the
+  // trainer's time limit). The planner and the learner share two threads.
   bmpc::AgentConfig config;
   config.episode_length = 100;
   config.seed_steps = 500;
-  config.planner.threads = 2;
   if (light) {
     config.planner.num_samples = 64;
     config.planner.num_elites = 8;
     config.planner.num_pi_trajs = 4;
   }
-  bmpc::Agent<Servo, kDims> agent(config, steps);
+  bmpc::ThreadPool pool(2);
+  bmpc::Agent<kDims> agent(config, steps, pool);
 
   // Step 5: train. Progress on the terminal, metrics.csv and checkpoint.bin in `out`.
-  Servo train_env(DcMotorServo{}, 100), eval_env(DcMotorServo{}, 100);
+  Servo train_env, eval_env;
   bmpc::TrainerConfig run;
   run.total_steps = steps;
   run.eval_every = 2500;
   run.eval_episodes = light ? 1 : 5;
   run.output_dir = out;
-  bmpc::Trainer<Servo, kDims> trainer(agent, train_env, eval_env, run);
+  bmpc::Trainer trainer(agent, train_env, eval_env, run);
   trainer.run();
 
-  // Step 6: deploy. The network policy is one encoder and one policy forward per step.
+  // Step 6: deploy. The network policy alone, loaded from the exported file the trainer
+  // wrote beside its checkpoint: one encoder and one policy forward per step.
+  auto policy = bmpc::Policy<kDims>::load(trainer.policy_path());
   auto obs = eval_env.reset(123);
   double total = 0;
   for (int t = 0; t < 100; ++t) {
-    const auto& decision = agent.act(obs, t == 0, true, bmpc::ActingPolicy::network);
-    const auto r = eval_env.step(decision.action);
+    const auto& action = policy.act(obs);
+    const auto r = eval_env.step(action);
     obs = r.observation;
     total += r.reward;
   }

@@ -1,15 +1,23 @@
-// Runs a trained agent in a fixed-rate control loop on the point-mass task and reports
-// per-step latency (median, p99, max) of (a) the network policy alone and (b) the MPC
-// planner, and whether each rate is met. Nothing inside the loops allocates.
+// Deployment without the trainer (docs/deployment.md): loads an exported model
+// (policy.bin, written by the trainer beside each checkpoint) and runs the point-mass
+// task in fixed-rate control loops with
+//   (a) the network policy alone (bmpc::Policy: encoder and policy weights only),
+//   (b) the MPC planner with every iteration (bmpc::Model + bmpc::Mppi, no learner),
+//   (c) the planner with a time budget per plan, so that it keeps its deadline,
+// reporting per-step latency (median, p99, max), missed deadlines and, for (b) and (c),
+// the mean return over evaluation episodes: what the budget costs.
 //
-//   bmpc_deploy [--preset point_mass|small|1m] [--checkpoint FILE] [--threads T]
+//   bmpc_deploy [--preset point_mass|small|1m] [--model FILE] [--threads T]
 //               [--policy-steps N] [--policy-rate HZ] [--planner-steps N] [--planner-rate HZ]
+//               [--budget-ms MS] [--episodes N]
 //
-// Without --checkpoint the agent keeps its initial weights: the latency is the same.
+// Without --model the weights are freshly initialised: the latency is the same, the
+// returns mean nothing.
 
 #include <bmpc/bmpc.hpp>
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
@@ -25,39 +33,44 @@ using Clock = std::chrono::steady_clock;
 
 struct Options {
   std::string preset = "point_mass";
-  std::string checkpoint;
+  std::string model;
   int threads = 2;
   long policy_steps = 5000;
   double policy_rate = 1000.0;
   long planner_steps = 200;
   double planner_rate = 50.0;
+  double budget_ms = -1;  // -1: 90 % of the planner's period
+  long episodes = 5;
 };
 
 struct Latency {
   double median_us, p99_us, max_us;
   long overruns;
-  double episode_return;
+  double mean_iterations;
+  int min_iterations;
 };
 
 // One control loop at `rate` Hz: read the state, compute the action, apply it, then
 // sleep until the next period. Latency is the compute time of the action alone.
-template <typename AgentT>
-Latency control_loop(AgentT& agent, bmpc::ActingPolicy policy, long steps, double rate,
-                     std::vector<double>& latency_us) {
-  bmpc::PointMass env(static_cast<int>(std::min<long>(steps, 1'000'000)));
+// `decide(obs, t)` returns the action and the MPPI iterations it ran (0 for the policy).
+template <typename Decide>
+Latency control_loop(Decide&& decide, long steps, double rate, std::vector<double>& latency_us) {
+  bmpc::PointMass env(50);
   auto obs = env.reset(42);
   const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / rate));
   latency_us.assign(static_cast<std::size_t>(steps), 0.0);  // allocated before the loop
-  long overruns = 0;
-  double total = 0;
+  long overruns = 0, iterations = 0;
+  int min_iterations = 1 << 30;
   auto next = Clock::now() + period;
   for (long t = 0; t < steps; ++t) {
     const auto start = Clock::now();
-    const auto& decision = agent.act(obs, t == 0, true, policy);
+    const auto [action, its] = decide(obs, t);
     const auto done = Clock::now();
-    const auto result = env.step(decision.action);
+    iterations += its;
+    min_iterations = std::min(min_iterations, its);
+    auto result = env.step(action);
+    if (result.truncated) result.observation = env.reset(static_cast<std::uint64_t>(t));
     obs = result.observation;
-    total += result.reward;
     latency_us[static_cast<std::size_t>(t)] = std::chrono::duration<double, std::micro>(done - start).count();
     if (done > next) {
       ++overruns;
@@ -70,7 +83,8 @@ Latency control_loop(AgentT& agent, bmpc::ActingPolicy policy, long steps, doubl
   std::vector<double> sorted = latency_us;
   std::sort(sorted.begin(), sorted.end());
   const auto at = [&](double q) { return sorted[static_cast<std::size_t>(q * static_cast<double>(sorted.size() - 1))]; };
-  return {at(0.5), at(0.99), sorted.back(), overruns, total};
+  return {at(0.5), at(0.99), sorted.back(), overruns, static_cast<double>(iterations) / static_cast<double>(steps),
+          min_iterations};
 }
 
 // The rate is met when the compute latency fits the period; missed deadlines also count
@@ -80,28 +94,88 @@ void report(const char* what, double rate, long steps, const Latency& l) {
   const char* verdict = l.max_us < budget_us   ? "rate met"
                         : l.p99_us < budget_us ? "rate met at p99, not at max"
                                                : "rate NOT met";
-  std::printf("%-15s %6.0f Hz (budget %.0f us), %ld steps: median %.1f us, p99 %.1f us, max %.1f us -> %s; "
-              "missed deadlines %ld\n",
+  std::printf("%-22s %6.0f Hz (period %.0f us), %ld steps: median %.1f us, p99 %.1f us, max %.1f us -> %s; "
+              "missed deadlines %ld",
               what, rate, budget_us, steps, l.median_us, l.p99_us, l.max_us, verdict, l.overruns);
+  if (l.mean_iterations > 0) std::printf("; MPPI iterations mean %.2f, min %d", l.mean_iterations, l.min_iterations);
+  std::printf("\n");
+}
+
+// Mean and standard deviation of the return of `episodes` 50-step point-mass episodes
+// planned with `options` (a = a*), from resets the training never saw.
+template <typename Planner, typename Model>
+std::pair<double, double> planner_returns(Planner& planner, const Model& model, long episodes,
+                                          std::chrono::nanoseconds budget) {
+  std::vector<double> returns;
+  for (long e = 0; e < episodes; ++e) {
+    bmpc::PointMass env(50);
+    auto obs = env.reset(5'000'000 + static_cast<std::uint64_t>(e));
+    double total = 0;
+    for (int t = 0; t < 50; ++t) {
+      const auto& plan = planner.plan(model, obs, {.first_step = t == 0, .noise = bmpc::Noise::none, .budget = budget});
+      const auto r = env.step(plan.action);
+      total += r.reward;
+      obs = r.observation;
+    }
+    returns.push_back(total);
+  }
+  double mean = 0, var = 0;
+  for (double r : returns) mean += r;
+  mean /= static_cast<double>(returns.size());
+  for (double r : returns) var += (r - mean) * (r - mean);
+  return {mean, std::sqrt(var / static_cast<double>(returns.size()))};
 }
 
 template <bmpc::Dims D>
 int run(const Options& o, const char* name) {
-  bmpc::AgentConfig config;
-  config.episode_length = 50;
-  config.planner.threads = o.threads;
-  bmpc::Agent<bmpc::PointMass, D> agent(config, 1000);
-  if (!o.checkpoint.empty()) {
-    bmpc::load_checkpoint(agent, o.checkpoint);
-    std::printf("loaded %s\n", o.checkpoint.c_str());
+  // The model: from the exported file, or freshly initialised with the default settings.
+  bmpc::ModelFile<D> file{bmpc::Model<D>(bmpc::ModelConfig{.discount = 0.95}), bmpc::AgentConfig{}};
+  if (!o.model.empty()) {
+    file = bmpc::load_model<D>(o.model);
+    std::printf("loaded %s\n", o.model.c_str());
+  } else {
+    bmpc::Rng rng(1);
+    file.model.initialize(rng);
   }
-  std::printf("preset %s (latent %d, mlp %d, enc %d), planner: %d samples, %d iterations, %d thread(s)\n", name,
-              D.latent, D.mlp, D.enc, config.planner.num_samples, agent.planner().iterations(), o.threads);
+  bmpc::Policy<D> policy(file.model);
+  bmpc::ThreadPool pool(o.threads);
+  bmpc::Mppi planner(file.model, file.config.planner, pool, 1, 7);
+  std::printf("preset %s (latent %d, mlp %d, enc %d), planner: %d samples, %d iterations, %d thread(s); "
+              "policy object %.1f KiB\n",
+              name, D.latent, D.mlp, D.enc, file.config.planner.num_samples, planner.iterations(), o.threads,
+              static_cast<double>(policy.resident_bytes()) / 1024.0);
+
   std::vector<double> latency;
-  const Latency policy = control_loop(agent, bmpc::ActingPolicy::network, o.policy_steps, o.policy_rate, latency);
-  report("network policy", o.policy_rate, o.policy_steps, policy);
-  const Latency planner = control_loop(agent, bmpc::ActingPolicy::planner, o.planner_steps, o.planner_rate, latency);
-  report("MPC planner", o.planner_rate, o.planner_steps, planner);
+  const Latency pi = control_loop(
+      [&](const bmpc::Observation<D.obs>& obs, long) { return std::pair{policy.act(obs), 0}; }, o.policy_steps,
+      o.policy_rate, latency);
+  report("network policy", o.policy_rate, o.policy_steps, pi);
+
+  auto plan_loop = [&](std::chrono::nanoseconds budget) {
+    planner.reset();
+    return control_loop(
+        [&](const bmpc::Observation<D.obs>& obs, long t) {
+          const auto& plan = planner.plan(file.model, obs,
+                                          {.first_step = t % 50 == 0, .noise = bmpc::Noise::none, .budget = budget});
+          return std::pair{plan.action, plan.iterations};
+        },
+        o.planner_steps, o.planner_rate, latency);
+  };
+  const double budget_ms = o.budget_ms > 0 ? o.budget_ms : 0.9 * 1000.0 / o.planner_rate;
+  const auto budget = std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::duration<double, std::milli>(budget_ms));
+  report("MPC planner, full", o.planner_rate, o.planner_steps, plan_loop(std::chrono::nanoseconds(0)));
+  char label[64];
+  std::snprintf(label, sizeof(label), "MPC planner, %.1f ms", budget_ms);
+  report(label, o.planner_rate, o.planner_steps, plan_loop(budget));
+
+  if (o.episodes > 0) {
+    const auto full = planner_returns(planner, file.model, o.episodes, std::chrono::nanoseconds(0));
+    const auto budgeted = planner_returns(planner, file.model, o.episodes, budget);
+    std::printf("returns over %ld episodes (of at most 50): full plan %.2f ± %.2f, %.1f ms budget %.2f ± %.2f "
+                "(%+.1f %%)\n",
+                o.episodes, full.first, full.second, budget_ms, budgeted.first, budgeted.second,
+                full.first != 0 ? 100.0 * (budgeted.first - full.first) / full.first : 0.0);
+  }
   return 0;
 }
 
@@ -123,16 +197,19 @@ int main(int argc, char** argv) try {
     const std::string a = argv[i];
     const bool has = i + 1 < argc;
     if (has && a == "--preset") o.preset = argv[++i];
-    else if (has && a == "--checkpoint") o.checkpoint = argv[++i];
+    else if (has && a == "--model") o.model = argv[++i];
     else if (has && a == "--threads") o.threads = static_cast<int>(positive("--threads", argv[++i]));
     else if (has && a == "--policy-steps") o.policy_steps = static_cast<long>(positive("--policy-steps", argv[++i]));
     else if (has && a == "--policy-rate") o.policy_rate = positive("--policy-rate", argv[++i]);
     else if (has && a == "--planner-steps") o.planner_steps = static_cast<long>(positive("--planner-steps", argv[++i]));
     else if (has && a == "--planner-rate") o.planner_rate = positive("--planner-rate", argv[++i]);
+    else if (has && a == "--budget-ms") o.budget_ms = positive("--budget-ms", argv[++i]);
+    else if (has && a == "--episodes") o.episodes = static_cast<long>(positive("--episodes", argv[++i]));
     else {
       std::fprintf(stderr,
-                   "usage: %s [--preset point_mass|small|1m] [--checkpoint FILE] [--threads T]\n"
-                   "          [--policy-steps N] [--policy-rate HZ] [--planner-steps N] [--planner-rate HZ]\n",
+                   "usage: %s [--preset point_mass|small|1m] [--model FILE] [--threads T]\n"
+                   "          [--policy-steps N] [--policy-rate HZ] [--planner-steps N] [--planner-rate HZ]\n"
+                   "          [--budget-ms MS] [--episodes N]\n",
                    argv[0]);
       return 2;
     }

@@ -15,6 +15,7 @@ import argparse
 import csv
 import os
 import sys
+import tomllib
 
 import matplotlib
 
@@ -45,11 +46,11 @@ def read_run(path):
     """Returns (label, task, steps, mpc, policy) of one run folder or metrics.csv."""
     csv_path = os.path.join(path, "metrics.csv") if os.path.isdir(path) else path
     folder = os.path.dirname(os.path.abspath(csv_path))
-    info = {}
-    run_txt = os.path.join(folder, "run.txt")
-    if os.path.exists(run_txt):
-        with open(run_txt) as f:
-            info = dict(line.strip().split("=", 1) for line in f if "=" in line)
+    task = None
+    config = os.path.join(folder, "config.toml")
+    if os.path.exists(config):
+        with open(config, "rb") as f:
+            task = tomllib.load(f).get("trainer", {}).get("task") or None
     steps, mpc, policy = [], [], []
     with open(csv_path, newline="") as f:
         for row in csv.DictReader(f):
@@ -61,14 +62,14 @@ def read_run(path):
     if not steps:
         sys.exit(f"error: {csv_path} has no evaluation rows")
     label = os.path.basename(folder)
-    return label, info.get("task"), steps, mpc, policy
+    return label, task, steps, mpc, policy
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+", help="bmpc-train output folders or metrics.csv files")
     parser.add_argument("--out", required=True, help="PNG file to write")
-    parser.add_argument("--task", help="task for the reference points (default: from run.txt)")
+    parser.add_argument("--task", help="task for the reference points (default: from the run's config.toml)")
     parser.add_argument("--max-steps", type=int, help="right end of the step axis")
     args = parser.parse_args()
 

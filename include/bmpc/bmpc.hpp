@@ -4,9 +4,12 @@
 
 #include "bmpc/agent.hpp"
 #include "bmpc/buffer/replay_buffer.hpp"
+#include "bmpc/deploy.hpp"
 #include "bmpc/env.hpp"
 #include "bmpc/error.hpp"
 #include "bmpc/io/checkpoint.hpp"
+#include "bmpc/io/config_text.hpp"
+#include "bmpc/io/state.hpp"
 #include "bmpc/math.hpp"
 #include "bmpc/model.hpp"
 #include "bmpc/nn.hpp"

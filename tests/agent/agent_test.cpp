@@ -15,7 +15,7 @@ namespace fs = std::filesystem;
 
 namespace {
 constexpr Dims kDims = test::kLightDims;
-using TestAgent = Agent<PointMass, kDims>;
+using TestAgent = Agent<kDims>;
 using test::light_config;
 
 void fill(TestAgent& agent, int episodes, std::uint64_t seed = 0) {
@@ -24,7 +24,7 @@ void fill(TestAgent& agent, int episodes, std::uint64_t seed = 0) {
     Episode<4, 2> ep;
     ep.begin(env.reset(seed + e));
     for (;;) {
-      const auto& d = agent.act(ep.obs.col(ep.records() - 1), ep.records() == 1, false, ActingPolicy::random);
+      const auto& d = agent.act(ep.obs.col(ep.records() - 1), {.policy = ActingPolicy::random, .first_step = ep.records() == 1});
       const auto r = env.step(d.action);
       ep.append(r.observation, d.action, static_cast<float>(r.reward), d.mean, d.std, d.value);
       if (r.truncated) break;
@@ -44,8 +44,7 @@ fs::path temp_dir(const std::string& name) {
 TEST_CASE("agent defaults follow the spec", "[agent][config]") {
   const AgentConfig c = AgentConfig{}.resolved(1'000'000);
   CHECK(c.seed_steps == 2500);
-  CHECK(c.model.discount == Approx(0.99).epsilon(1e-12));
-  CHECK(c.planner.discount == c.model.discount);
+  CHECK(c.model.discount == Approx(0.99).epsilon(1e-12));  // one discount: the model's, read by the planner
   CHECK(c.batch_size == 256);
   CHECK(c.reanalyze_interval == 10);
   CHECK(c.reanalyze_batch_size == 20);
@@ -62,19 +61,19 @@ TEST_CASE("agent defaults follow the spec", "[agent][config]") {
 TEST_CASE("acting: random, planner and network policy", "[agent]") {
   TestAgent agent(light_config(), 1000);
   const Observation<4> obs = PointMass{}.reset(1);
-  const auto random = agent.act(obs, true, false, ActingPolicy::random);
+  const auto random = agent.act(obs, {.policy = ActingPolicy::random, .first_step = true});
   CHECK((random.action.array().abs() <= 1.0f).all());
   CHECK(std::isnan(random.value));
-  const auto planned = agent.act(obs, true, true, ActingPolicy::planner);
+  const auto planned = agent.act(obs, {.policy = ActingPolicy::planner, .first_step = true, .noise = Noise::none});
   CHECK(planned.action == planned.mean);  // eval: a = a*
   CHECK((planned.std.array() >= 0.05f).all());
   CHECK(std::isfinite(planned.value));
-  const auto pi_a = agent.act(obs, true, true, ActingPolicy::network).action;
-  const auto pi_b = agent.act(obs, true, true, ActingPolicy::network).action;
+  const auto pi_a = agent.act(obs, {.policy = ActingPolicy::network, .first_step = true, .noise = Noise::none}).action;
+  const auto pi_b = agent.act(obs, {.policy = ActingPolicy::network, .first_step = true, .noise = Noise::none}).action;
   CHECK(pi_a == pi_b);  // deterministic tanh(μ) in eval mode
   Observation<4> bad = obs;
   bad(2) = std::numeric_limits<float>::infinity();
-  CHECK_THROWS_AS(agent.act(bad, true, false), NumericError);
+  CHECK_THROWS_AS(agent.act(bad, {.first_step = true}), NumericError);
 }
 
 TEST_CASE("lazy reanalyze: every 10th non-pretraining update writes the plans back", "[agent]") {
@@ -82,7 +81,7 @@ TEST_CASE("lazy reanalyze: every 10th non-pretraining update writes the plans ba
   config.reanalyze_batch_size = 4;
   TestAgent agent(config, 2000);
   fill(agent, 4);
-  for (int i = 0; i < 5; ++i) agent.update(true);  // pretraining does not count
+  for (int i = 0; i < 5; ++i) agent.update(UpdatePhase::pretraining);  // pretraining does not count
   CHECK(agent.updates() == 0);
   CHECK(agent.reanalyses() == 0);
   for (int i = 0; i < 9; ++i) agent.update();
@@ -112,19 +111,19 @@ TEST_CASE("checkpoints: round trip, wrong sizes, truncation, corruption", "[agen
   TestAgent agent(light_config(), 2000);
   fill(agent, 3);
   for (int i = 0; i < 12; ++i) agent.update();
-  save_checkpoint(agent, file, RunState{150, 3, 1, 1000});
+  save_training_checkpoint(agent, TrainerConfig{}, RunState{150, 3, 1, 1000}, file);
   CHECK_FALSE(fs::exists(dir / "agent.bin.tmp"));
 
   TestAgent restored(light_config(), 2000);
-  const RunState run = load_checkpoint(restored, file);
+  const RunState run = load_training_checkpoint(restored, file);
   CHECK(run.step == 150);
   CHECK(run.episode == 3);
   CHECK(restored.model().model_params() == agent.model().model_params());
   CHECK(restored.model().policy_params() == agent.model().policy_params());
-  CHECK(restored.model().target_value_params() == agent.model().target_value_params());
-  CHECK(restored.model().rest_adam().exp_avg_sq == agent.model().rest_adam().exp_avg_sq);
-  CHECK(restored.model().policy_adam().step == agent.model().policy_adam().step);
-  CHECK(restored.model().scale().value() == agent.model().scale().value());
+  CHECK(restored.learner().target_value_params() == agent.learner().target_value_params());
+  CHECK(restored.learner().rest_adam().exp_avg_sq == agent.learner().rest_adam().exp_avg_sq);
+  CHECK(restored.learner().policy_adam().step == agent.learner().policy_adam().step);
+  CHECK(restored.learner().scale().value() == agent.learner().scale().value());
   CHECK(restored.rng() == agent.rng());
   CHECK(restored.updates() == 12);
   CHECK(restored.reanalyses() == 1);
@@ -167,7 +166,7 @@ TEST_CASE("checkpoints: round trip, wrong sizes, truncation, corruption", "[agen
           agent.buffer().observation(old_span.start));
   }
   SECTION("other sizes") {
-    Agent<PointMass, Dims{.obs = 4, .action = 2, .latent = 24, .mlp = 32, .enc = 16}> other(light_config(), 2000);
+    Agent<Dims{.obs = 4, .action = 2, .latent = 24, .mlp = 32, .enc = 16}> other(light_config(), 2000);
     save_checkpoint(other, dir / "other.bin");
     expect_error(dir / "other.bin", "latent=24");
   }
@@ -218,7 +217,7 @@ TEST_CASE("a stopped and resumed run continues exactly as an uninterrupted one",
   TestAgent whole(config, run.total_steps);
   PointMass env_a;
   run.output_dir = dir / "whole";
-  Trainer<PointMass, kDims> trainer_a(whole, env_a, env_a, run);
+  Trainer trainer_a(whole, env_a, env_a, run);
   trainer_a.run();
 
   // Stopped at the first episode end at or after step 200, then resumed in a new agent.
@@ -227,14 +226,14 @@ TEST_CASE("a stopped and resumed run continues exactly as an uninterrupted one",
   TrainerConfig part = run;
   part.output_dir = dir / "parts";
   part.stop_at = 200;
-  Trainer<PointMass, kDims> trainer_b(first, env_b, env_b, part);
+  Trainer trainer_b(first, env_b, env_b, part);
   trainer_b.run();
   CHECK(trainer_b.state().step == 200);
 
   TestAgent second(config, run.total_steps);
   PointMass env_c;
   part.stop_at = -1;
-  Trainer<PointMass, kDims> trainer_c(second, env_c, env_c, part);
+  Trainer trainer_c(second, env_c, env_c, part);
   trainer_c.resume(dir / "parts" / "checkpoint.bin");
   CHECK(trainer_c.state().step == 200);
   trainer_c.run();
@@ -242,7 +241,7 @@ TEST_CASE("a stopped and resumed run continues exactly as an uninterrupted one",
   CHECK(trainer_c.state().step == trainer_a.state().step);
   CHECK(second.model().model_params() == whole.model().model_params());
   CHECK(second.model().policy_params() == whole.model().policy_params());
-  CHECK(second.model().target_value_params() == whole.model().target_value_params());
+  CHECK(second.learner().target_value_params() == whole.learner().target_value_params());
   CHECK(second.total_updates() == whole.total_updates());
   CHECK(second.rng() == whole.rng());
   // The resumed metrics file continues the first part's.
@@ -279,7 +278,7 @@ struct Faulty : PointMass {
 
 TEST_CASE("a non-finite observation or reward from the environment names the step", "[agent]") {
   const bool bad_reward = GENERATE(false, true);
-  Agent<Faulty, kDims> agent(light_config(), 500);
+  Agent<kDims> agent(light_config(), 500);
   Faulty env;
   env.bad_reward = bad_reward;
   TrainerConfig run;
@@ -287,7 +286,7 @@ TEST_CASE("a non-finite observation or reward from the environment names the ste
   run.eval_episodes = 0;
   run.progress = nullptr;
   run.max_dropped_in_a_row = 1;
-  Trainer<Faulty, kDims> trainer(agent, env, env, run);
+  Trainer trainer(agent, env, env, run);
   try {
     trainer.run();
     FAIL("no error");

@@ -21,15 +21,14 @@ TEST_CASE("BMPC learns to reach the target", "[agent][learning][full]") {
   config.planner.num_samples = 256;  // half the spec's samples and elites: CI budget
   config.planner.num_elites = 32;
   config.planner.num_pi_trajs = 12;
-  config.planner.threads = 1;
-  Agent<PointMass, kDims> agent(config, 1200);
+  Agent<kDims> agent(config, 1200);
   PointMass train_env, eval_env;
   TrainerConfig run;
   run.total_steps = 1200;
   run.eval_every = 100000;  // at step 0 and at the end
   run.eval_episodes = 10;
   run.progress = nullptr;
-  Trainer<PointMass, kDims> trainer(agent, train_env, eval_env, run);
+  Trainer trainer(agent, train_env, eval_env, run);
   trainer.run();
   const double mpc = trainer.last_eval(ActingPolicy::planner).mean;
   const double policy = trainer.last_eval(ActingPolicy::network).mean;
@@ -47,14 +46,14 @@ TEST_CASE("a short run with a light planner learns", "[agent][learning][short]")
   AgentConfig config = test::light_config();
   config.seed_steps = 300;
   config.batch_size = 64;
-  Agent<PointMass, test::kLightDims> agent(config, 1000);
+  Agent<test::kLightDims> agent(config, 1000);
   PointMass train_env, eval_env;
   TrainerConfig run;
   run.total_steps = 1000;
   run.eval_every = 100000;
   run.eval_episodes = 5;
   run.progress = nullptr;
-  Trainer<PointMass, test::kLightDims> trainer(agent, train_env, eval_env, run);
+  Trainer trainer(agent, train_env, eval_env, run);
   trainer.run();
   const double mpc = trainer.last_eval(ActingPolicy::planner).mean;
   const double policy = trainer.last_eval(ActingPolicy::network).mean;

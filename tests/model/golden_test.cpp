@@ -1,4 +1,4 @@
-// The world model against the golden reference values of one complete BMPC update
+// The inference model and the learner against the golden reference values of one complete BMPC update
 // (tests/data/bmpc_tiny.json, double precision, rtol 1e-9 and atol 1e-12 of each
 // array's largest entry): every network stage, the maths helpers, the running scale,
 // the TD targets, each loss, every gradient, the clipped variant, both Adam steps and
@@ -10,6 +10,7 @@
 #include <set>
 
 #include "bmpc/model.hpp"
+#include "bmpc/planning/config.hpp"
 #include "support/golden.hpp"
 
 using namespace bmpc;
@@ -23,15 +24,20 @@ using nn::Index;
 namespace {
 
 constexpr Dims kTiny{.obs = 5, .action = 2, .latent = 16, .mlp = 12, .enc = 10};
-using Model = WorldModel<kTiny, double>;
+using Golden = Learner<kTiny, double>;
+using Inference = bmpc::Model<kTiny, double>;
 constexpr int kH = 3;
 constexpr Index kB = 4;
 
-ModelConfig golden_config() {
-  const Json& c = golden().at("config");
+ModelConfig golden_model_config() {
   ModelConfig config;
-  config.value_dropout = c.at("dropout").get<double>();
-  config.discount = c.at("discount").get<double>();
+  config.discount = golden().at("config").at("discount").get<double>();
+  return config;
+}
+
+LearnerConfig golden_config() {
+  LearnerConfig config;
+  config.value_dropout = golden().at("config").at("dropout").get<double>();
   return config;
 }
 
@@ -42,7 +48,7 @@ test::Array column_major(const Json& node, Index rows, Index cols) {
   return test::Array{{rows, cols}, std::vector<double>(m.data(), m.data() + m.size())};
 }
 
-void load_parameters(Model& model, const Json& params) {
+void load_parameters(Golden& model, const Json& params) {
   std::set<std::string> seen;
   model.for_each_tensor([&](const std::string& name, const nn::TensorInfo& t, double* p, double*) {
     INFO("tensor " << name);
@@ -55,7 +61,7 @@ void load_parameters(Model& model, const Json& params) {
 }
 
 /// Compares the tensors named in `expected` with the model's parameters (or gradients).
-void check_tensors(Model& model, const Json& expected, bool gradients, const std::string& what) {
+void check_tensors(Golden& model, const Json& expected, bool gradients, const std::string& what) {
   int compared = 0;
   model.for_each_tensor([&](const std::string& name, const nn::TensorInfo& t, double* p, double* g) {
     if (!expected.contains(name)) return;
@@ -82,8 +88,8 @@ TrainingBatch<kTiny, double> golden_batch() {
 
 nn::Batch<double, 2> golden_noise(const char* key) { return array(golden().at("batch").at(key)).batch(); }
 
-Model golden_model(ModelConfig config = golden_config()) {
-  Model model(config);
+Golden golden_model(LearnerConfig config = golden_config()) {
+  Golden model(golden_model_config(), config, 0);
   load_parameters(model, golden().at("params_init"));
   return model;
 }
@@ -121,9 +127,10 @@ void check_trace(const double* params, const Eigen::MatrixXd& input, const Json&
 
 TEST_CASE("golden: configuration and discount", "[golden]") {
   const Json& c = golden().at("config");
-  const ModelConfig defaults;
+  const LearnerConfig defaults;
+  const ModelConfig model_defaults;
   CHECK(discount_from_episode_length(c.at("episode_length").get<double>()) == c.at("discount").get<double>());
-  CHECK(defaults.horizon == c.at("horizon").get<int>());
+  CHECK(MppiConfig{}.horizon == c.at("horizon").get<int>());
   CHECK(defaults.rho == c.at("rho").get<double>());
   CHECK(defaults.consistency_coef == c.at("consistency_coef").get<double>());
   CHECK(defaults.reward_coef == c.at("reward_coef").get<double>());
@@ -135,21 +142,22 @@ TEST_CASE("golden: configuration and discount", "[golden]") {
   CHECK(defaults.pi_adam_eps == c.at("pi_adam_eps").get<double>());
   CHECK(defaults.grad_clip_norm == c.at("grad_clip_norm").get<double>());
   CHECK(defaults.tau == c.at("tau").get<double>());
-  CHECK(defaults.log_std.lo == c.at("log_std_min").get<double>());
-  CHECK(defaults.log_std.hi == c.at("log_std_max").get<double>());
-  CHECK(defaults.explore_log_std.lo == c.at("expl_log_std_min").get<double>());
-  CHECK(defaults.explore_log_std.hi == c.at("expl_log_std_max").get<double>());
+  CHECK(model_defaults.log_std.lo == c.at("log_std_min").get<double>());
+  CHECK(model_defaults.log_std.hi == c.at("log_std_max").get<double>());
+  CHECK(model_defaults.explore_log_std.lo == c.at("expl_log_std_min").get<double>());
+  CHECK(model_defaults.explore_log_std.hi == c.at("expl_log_std_max").get<double>());
   CHECK(log_prob_constant == c.at("log_prob_constant").get<double>());
   CHECK(entropy_ratio_epsilon == c.at("entropy_scale_epsilon").get<double>());
-  CHECK(Model::Encoder::widths == std::array<int, 3>{5, 10, 16});
-  CHECK(Model::Dynamics::widths == std::array<int, 4>{18, 12, 12, 16});
-  CHECK(Model::Reward::widths == std::array<int, 4>{18, 12, 12, 101});
-  CHECK(Model::Policy::widths == std::array<int, 4>{16, 12, 12, 4});
-  CHECK(Model::Value::widths == std::array<int, 4>{16, 12, 12, 101});
+  CHECK(Golden::Encoder::widths == std::array<int, 3>{5, 10, 16});
+  CHECK(Golden::Dynamics::widths == std::array<int, 4>{18, 12, 12, 16});
+  CHECK(Golden::Reward::widths == std::array<int, 4>{18, 12, 12, 101});
+  CHECK(Golden::Policy::widths == std::array<int, 4>{16, 12, 12, 4});
+  CHECK(Golden::Value::widths == std::array<int, 4>{16, 12, 12, 101});
 }
 
 TEST_CASE("golden: every network's forward, stage by stage", "[golden]") {
-  Model model = golden_model();
+  Golden learner = golden_model();
+  const Inference& model = learner.model();
   const Json& nets = golden().at("nets");
   auto ws = model.make_workspace(kB);
   const double* p = model.model_params().data();
@@ -160,7 +168,7 @@ TEST_CASE("golden: every network's forward, stage by stage", "[golden]") {
     nn::Batch<double, 16> z(16, kB);
     model.encode(obs, z, ws);
     check_close("encoder output", z, e.at("output"));
-    check_trace<Model::Encoder>(p + Model::encoder_offset, obs, e.at("trace"), "encoder");
+    check_trace<Golden::Encoder>(p + Inference::encoder_offset, obs, e.at("trace"), "encoder");
   }
   SECTION("dynamics") {
     const Json& e = nets.at("dynamics");
@@ -169,7 +177,7 @@ TEST_CASE("golden: every network's forward, stage by stage", "[golden]") {
     nn::Batch<double, 16> next(16, kB);
     model.next(z, a, next, ws);
     check_close("dynamics output", next, e.at("output"));
-    check_trace<Model::Dynamics>(p + Model::dynamics_offset, array(e.at("input_concat")).batch(),
+    check_trace<Golden::Dynamics>(p + Inference::dynamics_offset, array(e.at("input_concat")).batch(),
                                  e.at("trace"), "dynamics");
   }
   SECTION("reward") {
@@ -182,7 +190,7 @@ TEST_CASE("golden: every network's forward, stage by stage", "[golden]") {
     check_close("reward decoded", r, e.at("decoded"));
     nn::Batch<double, 18> za(18, kB);
     za << z, a;
-    check_trace<Model::Reward>(p + Model::reward_offset, za, e.at("trace"), "reward");
+    check_trace<Golden::Reward>(p + Inference::reward_offset, za, e.at("trace"), "reward");
   }
   SECTION("value and target value ensembles") {
     for (const char* key : {"value", "target_value"}) {
@@ -191,8 +199,8 @@ TEST_CASE("golden: every network's forward, stage by stage", "[golden]") {
       nn::Batch<double, 16> z = array(e.at("input_z")).batch();
       Eigen::MatrixXd logits(101, 2 * kB), decoded(1, 2 * kB);
       for (int q = 0; q < 2; ++q) {
-        const double* vp = target ? model.target_params(q) : model.value_params(q);
-        logits.middleCols(q * kB, kB) = Model::Value{}.forward(vp, z);
+        const double* vp = target ? learner.target_params(q) : model.value_params(q);
+        logits.middleCols(q * kB, kB) = Golden::Value{}.forward(vp, z);
         nn::Batch<double, 101> member = logits.middleCols(q * kB, kB);
         model.two_hot().decode_batch(member, decoded.middleCols(q * kB, kB));
       }
@@ -201,7 +209,7 @@ TEST_CASE("golden: every network's forward, stage by stage", "[golden]") {
       nn::Batch<double, 1> avg(1, kB);
       Rng rng(0);
       if (target) {
-        model.target_value(z, avg, ws, rng);
+        learner.target_value(z, avg, ws, rng);
       } else {
         model.value(z, avg, ws, rng);
       }
@@ -217,7 +225,7 @@ TEST_CASE("golden: every network's forward, stage by stage", "[golden]") {
       nn::Batch<double, 2> eps = array(e.at("eps")).batch();
       nn::Batch<double, 2> action(2, kB), mean(2, kB), stdev(2, kB);
       nn::BatchRef<double, 2> mean_ref(mean), std_ref(stdev);
-      model.policy(z, eps, bounds, action, ws, &mean_ref, &std_ref);
+      model.sample_policy(z, eps, bounds, action, ws, &mean_ref, &std_ref);
       const std::string k = key;
       check_close(k + " mean_raw", ws.policy_out.leftCols(kB).topRows(2), e.at("mean_raw"));
       check_close(k + " log_std_raw", ws.policy_out.leftCols(kB).bottomRows(2), e.at("log_std_raw"));
@@ -241,7 +249,7 @@ TEST_CASE("golden: every network's forward, stage by stage", "[golden]") {
       model.policy_mean(z, deterministic, ws);
       check_close(k + " policy_mean", deterministic, e.at("mean"));
       if (e.contains("trace")) {
-        check_trace<Model::Policy>(model.policy_params().data(), z, e.at("trace"), "policy");
+        check_trace<Golden::Policy>(model.policy_params().data(), z, e.at("trace"), "policy");
       }
     }
   }
@@ -376,7 +384,7 @@ TEST_CASE("golden: running scale cases", "[golden][math]") {
 }
 
 TEST_CASE("golden: one complete update, step by step", "[golden]") {
-  Model model = golden_model();
+  Golden model = golden_model();
   const auto batch = golden_batch();
   const Json& g = golden();
   const auto eps_td = golden_noise("eps_td");
@@ -429,9 +437,9 @@ TEST_CASE("golden: one complete update, step by step", "[golden]") {
 
   SECTION("the clipped variant") {
     const Json& cv = mu.at("clip_variant");
-    ModelConfig config = golden_config();
+    LearnerConfig config = golden_config();
     config.grad_clip_norm = array(cv.at("grad_clip_norm")).scalar();
-    Model clipped = golden_model(config);
+    Golden clipped = golden_model(config);
     clipped.compute_td_targets(batch, eps_td);
     clipped.model_forward(batch);
     clipped.model_backward(batch);
@@ -481,7 +489,7 @@ TEST_CASE("golden: one complete update, step by step", "[golden]") {
   for (const auto& [key, moments] :
        std::map<std::string, const nn::Arena<double>*>{{"adam_exp_avg", &model.policy_adam().exp_avg},
                                                        {"adam_exp_avg_sq", &model.policy_adam().exp_avg_sq}}) {
-    for (const auto& t : Model::Policy::tensors()) {
+    for (const auto& t : Golden::Policy::tensors()) {
       check_close("policy " + key + " " + t.name, moments->segment(t.offset, t.size()),
                   column_major(pu.at(key).at("policy." + t.name), t.rows, t.cols));
     }
@@ -493,10 +501,10 @@ TEST_CASE("golden: one complete update, step by step", "[golden]") {
 }
 
 TEST_CASE("golden: the one-call update gives the same result as the steps", "[golden]") {
-  Model model = golden_model();
+  Golden model = golden_model();
   const auto eps_td = golden_noise("eps_td");
   const auto eps_pi = golden_noise("eps_pi");
-  const auto info = model.update(golden_batch(), false, &eps_td, &eps_pi);
+  const auto info = model.update(golden_batch(), UpdatePhase::training, {.td = &eps_td, .policy = &eps_pi});
   const Json& g = golden();
   CHECK_FALSE(info.skipped);
   CHECK(info.policy_updated);
@@ -512,7 +520,7 @@ TEST_CASE("golden: the one-call update gives the same result as the steps", "[go
   SECTION("missing experts read as N(0, 1)") {
     // The golden batch already has the rule applied where expert_missing is set; the
     // same update with NaN there must give the same policy loss.
-    Model again = golden_model();
+    Golden again = golden_model();
     auto batch = golden_batch();
     const test::Array missing = array(g.at("batch").at("expert_missing"));
     for (long i = 0; i < missing.size(); ++i) {
@@ -521,7 +529,7 @@ TEST_CASE("golden: the one-call update gives the same result as the steps", "[go
         batch.expert_std.data()[i] = std::numeric_limits<double>::quiet_NaN();
       }
     }
-    const auto info2 = again.update(batch, false, &eps_td, &eps_pi);
+    const auto info2 = again.update(batch, UpdatePhase::training, {.td = &eps_td, .policy = &eps_pi});
     check_scalar("policy loss with NaN experts", info2.policy_loss, g.at("policy_update").at("loss"));
   }
 }

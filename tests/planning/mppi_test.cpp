@@ -22,10 +22,20 @@ nn::Batch<double, 3> observation(double a, double b, double c) {
   obs << a, b, c;
   return obs;
 }
+
+// The planner's threads: one (the caller's), or two.
+ThreadPool& serial() {
+  static ThreadPool pool(1);
+  return pool;
+}
+ThreadPool& pool_of(int threads) {
+  static ThreadPool one(1), two(2);
+  return threads == 1 ? one : two;
+}
 }  // namespace
 
-static_assert(PlanningModel<Model3>);
-static_assert(PlanningModel<WorldModel<Dims{.obs = 4, .action = 2, .latent = 16, .mlp = 8, .enc = 8}>>);
+static_assert(check_planning_model<Model3>());
+static_assert(check_planning_model<Model<Dims{.obs = 4, .action = 2, .latent = 16, .mlp = 8, .enc = 8}>>());
 
 // Tolerances, from 200 seeds × 4 targets (two near the box edge) at the spec defaults,
 // worst case in brackets: the final μ lies within 0.05 of the optimum (0.038); the
@@ -38,9 +48,9 @@ TEST_CASE("the plan converges to the known optimum inside the box", "[planning]"
   Model3 model;
   MppiConfig config;  // spec defaults
   const std::uint64_t seed = GENERATE(1, 2, 3, 4, 5);
-  Mppi<Model3> planner(model, config, 1, seed);
+  Mppi<Model3> planner(model, config, serial(), 1, seed);
   const Vec3 target(0.3, -0.6, 0.1);
-  const auto& plan = planner.plan(model, observation(0.3, -0.6, 0.1), true, true);
+  const auto& plan = planner.plan(model, observation(0.3, -0.6, 0.1), {.first_step = true, .noise = Noise::none});
   INFO("seed " << seed << ", a* = " << plan.mean.transpose());
   CHECK((plan.mean - target).cwiseAbs().maxCoeff() < kActionTolerance);
   CHECK(plan.action == plan.mean);  // eval mode: no noise
@@ -54,8 +64,8 @@ TEST_CASE("the plan converges to the known optimum inside the box", "[planning]"
 
 TEST_CASE("actions are clamped to [-1, 1]", "[planning]") {
   Model3 model;
-  Mppi<Model3> planner(model, MppiConfig{}, 1, 3);
-  const auto& plan = planner.plan(model, observation(2.0, -3.0, 0.5), true, false);
+  Mppi<Model3> planner(model, MppiConfig{}, serial(), 1, 3);
+  const auto& plan = planner.plan(model, observation(2.0, -3.0, 0.5), {.first_step = true});
   CHECK(plan.mean(0) > 0.95);
   CHECK(plan.mean(1) < -0.95);
   CHECK((plan.action.array().abs() <= 1.0).all());
@@ -68,8 +78,8 @@ TEST_CASE("σ stays within [min_std, max_std]", "[planning]") {
   MppiConfig config;
   config.min_std = 0.1;
   config.max_std = 1.5;
-  Mppi<Model3> planner(model, config, 1, 4);
-  const auto& plan = planner.plan(model, observation(0.2, 0.2, 0.2), true, true);
+  Mppi<Model3> planner(model, config, serial(), 1, 4);
+  const auto& plan = planner.plan(model, observation(0.2, 0.2, 0.2), {.first_step = true, .noise = Noise::none});
   CHECK((plan.std.array() >= 0.1).all());
   CHECK((plan.std.array() <= 1.5).all());
   CHECK((planner.final_std(0).array() >= 0.1 - 1e-12).all());
@@ -77,8 +87,8 @@ TEST_CASE("σ stays within [min_std, max_std]", "[planning]") {
 
   Model3 flat;
   flat.scale = 0.0;  // every candidate equal: σ stays wide, clamped to max_std
-  Mppi<Model3> wide(flat, config, 1, 4);
-  CHECK((wide.plan(flat, observation(0, 0, 0), true, true).std.array() <= 1.5).all());
+  Mppi<Model3> wide(flat, config, serial(), 1, 4);
+  CHECK((wide.plan(flat, observation(0, 0, 0), {.first_step = true, .noise = Noise::none}).std.array() <= 1.5).all());
 }
 
 TEST_CASE("the warm start is the previous mean shifted by one step", "[planning]") {
@@ -86,13 +96,13 @@ TEST_CASE("the warm start is the previous mean shifted by one step", "[planning]
   MppiConfig config;
   config.iterations = 1;
   config.min_std = config.max_std = 1e-9;  // candidates sit on the initial mean
-  Mppi<Model3> planner(model, config, 1, 5);
+  Mppi<Model3> planner(model, config, serial(), 1, 5);
   nn::Batch<double, 3> warm(3, 3);
   warm << 0.1, 0.2, 0.3,  //
       -0.1, -0.2, -0.3,   //
       0.5, 0.6, 0.7;
   planner.set_warm_start(warm);
-  planner.plan(model, observation(0, 0, 0), false, true);
+  planner.plan(model, observation(0, 0, 0), {.noise = Noise::none});
   const Index c = config.num_pi_trajs;  // the first sampled (not policy) candidate
   CHECK_THAT((planner.candidates(0).col(c) - warm.col(1)).norm(), WithinAbs(0.0, 1e-8));
   CHECK_THAT((planner.candidates(1).col(c) - warm.col(2)).norm(), WithinAbs(0.0, 1e-8));
@@ -102,7 +112,7 @@ TEST_CASE("the warm start is the previous mean shifted by one step", "[planning]
 
   // A first step ignores the warm start.
   planner.set_warm_start(warm);
-  planner.plan(model, observation(0, 0, 0), true, true);
+  planner.plan(model, observation(0, 0, 0), {.first_step = true, .noise = Noise::none});
   CHECK_THAT(planner.candidates(0).col(c).norm(), WithinAbs(0.0, 1e-8));
 }
 
@@ -110,7 +120,7 @@ TEST_CASE("policy trajectories fill the first num_pi_trajs candidates", "[planni
   Model3 model;
   model.policy_action << 0.25, -0.75, 0.5;
   MppiConfig config;
-  Mppi<Model3> planner(model, config, 2, 6);
+  Mppi<Model3> planner(model, config, serial(), 2, 6);
   nn::Batch<double, 3> obs = nn::Batch<double, 3>::Zero(3, 2);
   nn::Batch<double, 3> mean(3, 2), stdev(3, 2);
   nn::Batch<double, 1> value(1, 2);
@@ -138,8 +148,8 @@ TEST_CASE("Gumbel-max selection follows the weights", "[planning]") {
 
   SECTION("the plan's a* is one of the elites") {
     Model3 model;
-    Mppi<Model3> planner(model, MppiConfig{}, 1, 9);
-    const auto& plan = planner.plan(model, observation(0.1, 0.1, 0.1), true, true);
+    Mppi<Model3> planner(model, MppiConfig{}, serial(), 1, 9);
+    const auto& plan = planner.plan(model, observation(0.1, 0.1, 0.1), {.first_step = true, .noise = Noise::none});
     bool found = false;
     for (int e = 0; e < 64; ++e) {
       found = found || planner.candidates(0).col(planner.elite_indices(0)[e]) == plan.mean;
@@ -154,8 +164,8 @@ TEST_CASE("Gumbel-max selection follows the weights", "[planning]") {
 TEST_CASE("batch plans: each observation its own plan, the warm start untouched", "[planning]") {
   Model3 model;
   MppiConfig config;
-  Mppi<Model3> planner(model, config, 4, 12);
-  planner.plan(model, observation(0.5, 0.5, 0.5), true, true);
+  Mppi<Model3> planner(model, config, serial(), 4, 12);
+  planner.plan(model, observation(0.5, 0.5, 0.5), {.first_step = true, .noise = Noise::none});
   const nn::Batch<double, 3> warm = planner.warm_start();
   nn::Batch<double, 3> obs(3, 3), mean(3, 3), stdev(3, 3);
   nn::Batch<double, 1> value(1, 3);
@@ -176,11 +186,11 @@ TEST_CASE("exploration noise: a = clamp(a* + σ₀ ε, -1, 1)", "[planning]") {
   Model3 model;
   MppiConfig config;
   config.min_std = 0.3;
-  Mppi<Model3> planner(model, config, 1, 13);
+  Mppi<Model3> planner(model, config, serial(), 1, 13);
   double sum_sq = 0;
   int n = 0;
   for (int i = 0; i < 300; ++i) {
-    const auto& plan = planner.plan(model, observation(0, 0, 0), true, false);
+    const auto& plan = planner.plan(model, observation(0, 0, 0), {.first_step = true});
     CHECK((plan.action.array().abs() <= 1.0).all());
     sum_sq += (plan.action - plan.mean).squaredNorm() / plan.std.squaredNorm() * 3;
     n += 3;
@@ -195,26 +205,27 @@ TEST_CASE("iterations: +2 for action_dim >= 20", "[planning]") {
   config.num_samples = 64;
   config.num_elites = 8;
   config.num_pi_trajs = 4;
-  CHECK(Mppi<QuadraticModel<19>>(m19, config).iterations() == 6);
-  CHECK(Mppi<QuadraticModel<20>>(m20, config).iterations() == 8);
+  CHECK(Mppi<QuadraticModel<19>>(m19, config, serial()).iterations() == 6);
+  CHECK(Mppi<QuadraticModel<20>>(m20, config, serial()).iterations() == 8);
 }
 
 TEST_CASE("same seed and thread count: bit-for-bit the same plans", "[planning][threads]") {
-  using Tiny = WorldModel<Dims{.obs = 6, .action = 3, .latent = 16, .mlp = 32, .enc = 16}>;
-  Tiny model(ModelConfig{}, 1);
-  // Non-zero reward and value heads, so that returns differ between candidates.
+  using Tiny = Model<Dims{.obs = 6, .action = 3, .latent = 16, .mlp = 32, .enc = 16}>;
+  Tiny model(ModelConfig{.discount = 0.99});
+  // Random weights everywhere, so that returns differ between candidates.
+  Rng init(1);
+  model.initialize(init);
   for (Index i = 0; i < model.model_params().size(); ++i) {
-    model.model_params()[i] += 0.05f * static_cast<float>(model.rng().normal());
+    model.model_params()[i] += 0.05f * static_cast<float>(init.normal());
   }
   const int threads = GENERATE(1, 2);
   INFO("threads " << threads);
   MppiConfig config;
-  config.threads = threads;
-  Mppi<Tiny> a(model, config, 5, 42), b(model, config, 5, 42);
+  Mppi<Tiny> a(model, config, pool_of(threads), 5, 42), b(model, config, pool_of(threads), 5, 42);
   nn::Batch<float, 6> obs = nn::Batch<float, 6>::Random(6, 5);
   for (int step = 0; step < 3; ++step) {
-    const auto pa = a.plan(model, obs.col(0), step == 0, false);
-    const auto pb = b.plan(model, obs.col(0), step == 0, false);
+    const auto pa = a.plan(model, obs.col(0), {.first_step = step == 0});
+    const auto pb = b.plan(model, obs.col(0), {.first_step = step == 0});
     CHECK(pa.action == pb.action);
     CHECK(pa.mean == pb.mean);
     CHECK(pa.std == pb.std);
@@ -233,10 +244,9 @@ TEST_CASE("same seed and thread count: bit-for-bit the same plans", "[planning][
 TEST_CASE("two threads converge like one", "[planning][threads]") {
   Model3 model;
   MppiConfig config;
-  config.threads = 2;
-  Mppi<Model3> planner(model, config, 3, 21);
+  Mppi<Model3> planner(model, config, pool_of(2), 3, 21);
   CHECK(planner.threads() == 2);
-  const auto& plan = planner.plan(model, observation(-0.3, 0.4, 0.0), true, true);
+  const auto& plan = planner.plan(model, observation(-0.3, 0.4, 0.0), {.first_step = true, .noise = Noise::none});
   CHECK((plan.mean - Vec3(-0.3, 0.4, 0.0)).cwiseAbs().maxCoeff() < kActionTolerance);
   CHECK((planner.final_mean(0).col(0) - Vec3(-0.3, 0.4, 0.0)).cwiseAbs().maxCoeff() < kMeanTolerance);
 }
@@ -248,7 +258,116 @@ TEST_CASE("impossible planner configurations are rejected", "[planning][config]"
   test::check_rejects<MppiConfig>([](MppiConfig& c) { c.horizon = 0; }, "horizon");
   test::check_rejects<MppiConfig>([](MppiConfig& c) { c.iterations = 0; }, "iterations");
   test::check_rejects<MppiConfig>([](MppiConfig& c) { c.temperature = 0.0; }, "temperature");
-  test::check_rejects<MppiConfig>([](MppiConfig& c) { c.threads = 0; }, "threads");
+  test::check_rejects<MppiConfig>([](MppiConfig& c) { c.chunk_columns = 0; }, "chunk_columns");
   Model3 model;
-  CHECK_THROWS_AS(Mppi<Model3>(model, MppiConfig{.num_elites = 0}), ConfigError);
+  CHECK_THROWS_AS(Mppi<Model3>(model, MppiConfig{.num_elites = 0}, serial()), ConfigError);
+  CHECK_THROWS_AS(Mppi<Model3>(model, MppiConfig{}, serial(), 0), ConfigError);
+}
+
+namespace {
+// A fake clock for time budgets: each call returns the time the test set.
+std::int64_t fake_now = 0;
+std::int64_t fake_clock() noexcept { return fake_now; }
+
+// The quadratic model whose terminal value advances the fake clock by 1 ms: with one
+// thread and one chunk, one MPPI iteration takes exactly 1 ms of fake time.
+struct SlowModel : QuadraticModel<3> {
+  void value(nn::ConstBatchRef<double, 3> z, nn::BatchRef<double, 1> v, Workspace& ws, Rng& rng) const noexcept {
+    QuadraticModel<3>::value(z, v, ws, rng);
+    fake_now += 1'000'000;
+  }
+};
+
+// The quadratic model without a policy: members a configuration does not need are optional.
+struct NoPolicyModel {
+  using Scalar = double;
+  static constexpr int obs_dim = 3, action_dim = 3, latent_dim = 3;
+  struct Workspace {};
+  QuadraticModel<3> inner;
+  Workspace make_workspace(Index) const { return {}; }
+  double discount() const { return 0.99; }
+  void encode(nn::ConstBatchRef<double, 3> o, nn::BatchRef<double, 3> z, Workspace&) const { z = o; }
+  void next(nn::ConstBatchRef<double, 3> z, nn::ConstBatchRef<double, 3>, nn::BatchRef<double, 3> n, Workspace&) const {
+    n = z;
+  }
+  void reward(nn::ConstBatchRef<double, 3> z, nn::ConstBatchRef<double, 3> a, nn::BatchRef<double, 1> r,
+              Workspace&) const {
+    r = -(a - z).colwise().squaredNorm();
+  }
+  void value(nn::ConstBatchRef<double, 3>, nn::BatchRef<double, 1> v, Workspace&, Rng&) const { v.setZero(); }
+};
+static_assert(check_planning_model<NoPolicyModel>());
+static_assert(!HasPolicy<NoPolicyModel>);
+
+// Every step earns 1, and a state is terminal once its first latent entry passes 1: the
+// latent's first entry counts the steps taken.
+struct CountingModel : NoPolicyModel {
+  void next(nn::ConstBatchRef<double, 3> z, nn::ConstBatchRef<double, 3>, nn::BatchRef<double, 3> n, Workspace&) const {
+    n = z;
+    n.row(0).array() += 1.0;
+  }
+  void reward(nn::ConstBatchRef<double, 3>, nn::ConstBatchRef<double, 3>, nn::BatchRef<double, 1> r, Workspace&) const {
+    r.setOnes();
+  }
+  void value(nn::ConstBatchRef<double, 3>, nn::BatchRef<double, 1> v, Workspace&, Rng&) const { v.setConstant(10.0); }
+  void termination(nn::ConstBatchRef<double, 3> z, nn::BatchRef<double, 1> done, Workspace&) const {
+    done = (z.row(0).array() > 1.5).cast<double>().matrix();
+  }
+};
+static_assert(HasTermination<CountingModel>);
+}  // namespace
+
+TEST_CASE("a time budget stops the iterations early, reproducibly", "[planning][budget]") {
+  SlowModel model;
+  MppiConfig config;
+  config.chunk_columns = config.num_samples;  // one chunk: one value call per iteration
+  Mppi<SlowModel> planner(model, config, serial(), 1, 31);
+  planner.set_clock(fake_clock);
+  const auto obs = observation(0.3, -0.2, 0.1);
+
+  SECTION("without a budget every iteration runs") {
+    CHECK(planner.plan(model, obs, {.first_step = true}).iterations == 6);
+  }
+  SECTION("an iteration runs only when it can end within the budget") {
+    // Iterations take 1 ms: before the third, 2 ms have passed and a third would end at 3 ms.
+    const auto& plan = planner.plan(model, obs, {.first_step = true, .budget = std::chrono::microseconds(2500)});
+    CHECK(plan.iterations == 2);
+    // The result equals a plan configured with that many iterations.
+    MppiConfig two = config;
+    two.iterations = 2;
+    Mppi<SlowModel> reference(model, two, serial(), 1, 31);
+    const auto& expected = reference.plan(model, obs, {.first_step = true});
+    CHECK(plan.action == expected.action);
+    CHECK(plan.mean == expected.mean);
+    CHECK(plan.std == expected.std);
+    CHECK(plan.value == expected.value);
+    CHECK(planner.warm_start() == reference.warm_start());
+  }
+  SECTION("at least one iteration always runs") {
+    CHECK(planner.plan(model, obs, {.first_step = true, .budget = std::chrono::nanoseconds(1)}).iterations == 1);
+  }
+}
+
+TEST_CASE("a model without a policy plans without policy trajectories", "[planning]") {
+  NoPolicyModel model;
+  CHECK_THROWS_WITH(Mppi<NoPolicyModel>(model, MppiConfig{}, serial()),
+                    Catch::Matchers::Contains("set num_pi_trajs = 0"));
+  MppiConfig config;
+  config.num_pi_trajs = 0;
+  Mppi<NoPolicyModel> planner(model, config, serial(), 1, 3);
+  const auto& plan = planner.plan(model, observation(0.4, -0.1, 0.2), {.first_step = true, .noise = Noise::none});
+  CHECK((plan.mean - Vec3(0.4, -0.1, 0.2)).cwiseAbs().maxCoeff() < kActionTolerance);
+}
+
+TEST_CASE("after a predicted termination, rewards and the terminal value count zero", "[planning][termination]") {
+  CountingModel model;
+  MppiConfig config;
+  config.num_pi_trajs = 0;
+  config.iterations = 1;
+  Mppi<CountingModel> planner(model, config, serial(), 1, 5);
+  planner.plan(model, observation(0, 0, 0), {.first_step = true});
+  // z₁ has counter 1 (alive), z₂ counter 2 (terminal): rewards r₀ and r₁ count, r₂ and
+  // the terminal value do not.
+  const double g = model.discount();
+  for (Index c = 0; c < config.num_samples; ++c) CHECK_THAT(planner.returns()(0, c), WithinRel(1.0 + g, 1e-12));
 }

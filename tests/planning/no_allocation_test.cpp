@@ -1,5 +1,6 @@
-// Real-time safety: after construction, planning (acting and batch, 1 and 2 threads) and
-// the network-policy forward perform no heap allocation. This executable counts every
+// Real-time safety: after construction, planning (acting and batch, 1 and 2 threads,
+// with and without a time budget), the network-policy forward, the deployed Policy and
+// the agent's act() perform no heap allocation. This executable counts every
 // global operator new and, because Eigen allocates with std::malloc, every malloc-family
 // call too, from all threads.
 
@@ -9,6 +10,8 @@
 #include <cstdlib>
 #include <new>
 
+#include "bmpc/agent.hpp"
+#include "bmpc/deploy/policy.hpp"
 #include "bmpc/model.hpp"
 #include "bmpc/planning/mppi.hpp"
 
@@ -77,7 +80,16 @@ void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::fre
 void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
 
 using namespace bmpc;
-using Model = WorldModel<PresetSmall<24, 6>>;
+constexpr Dims kDims = PresetSmall<24, 6>;
+using SmallModel = bmpc::Model<kDims>;
+
+// A model with the spec's initialisation (non-trivial weights everywhere but the zeroed heads).
+SmallModel initialised_model() {
+  SmallModel model(ModelConfig{.discount = 0.99});
+  Rng rng(1);
+  model.initialize(rng);
+  return model;
+}
 
 namespace {
 struct Counts {
@@ -110,16 +122,19 @@ TEST_CASE("the counters see allocations", "[planning][alloc]") {
 TEST_CASE("planning allocates nothing after construction", "[planning][alloc]") {
   const int threads = GENERATE(1, 2);
   INFO("threads " << threads);
-  Model model(ModelConfig{}, 1);
-  MppiConfig config;
-  config.threads = threads;
-  Mppi<Model> planner(model, config, 60, 3);
+  const SmallModel model = initialised_model();
+  ThreadPool pool(threads);
+  Mppi<SmallModel> planner(model, MppiConfig{}, pool, 60, 3);
   nn::Batch<float, 24> obs = nn::Batch<float, 24>::Random(24, 60);
   nn::Batch<float, 6> mean(6, 60), stdev(6, 60);
   nn::Batch<float, 1> value(1, 60);
 
   const Counts acting = measure([&] {
-    for (int step = 0; step < 5; ++step) planner.plan(model, obs.col(0), step == 0, step % 2 == 0);
+    for (int step = 0; step < 5; ++step) {
+      planner.plan(model, obs.col(0),
+                   {.first_step = step == 0, .noise = step % 2 == 0 ? Noise::none : Noise::explore,
+                    .budget = step >= 3 ? std::chrono::milliseconds(1) : std::chrono::milliseconds(0)});
+    }
   });
   CHECK(acting.news == 0);
   CHECK(acting.mallocs == 0);
@@ -131,7 +146,7 @@ TEST_CASE("planning allocates nothing after construction", "[planning][alloc]") 
 }
 
 TEST_CASE("the network-policy forward allocates nothing", "[planning][alloc]") {
-  Model model(ModelConfig{}, 1);
+  const SmallModel model = initialised_model();
   auto ws = model.make_workspace(1);
   nn::Batch<float, 24> obs = nn::Batch<float, 24>::Random(24, 1);
   nn::Batch<float, 64> z(64, 1);
@@ -141,6 +156,40 @@ TEST_CASE("the network-policy forward allocates nothing", "[planning][alloc]") {
       model.encode(obs, z, ws);
       model.policy_mean(z, action, ws);
     }
+  });
+  CHECK(c.news == 0);
+  CHECK(c.mallocs == 0);
+}
+
+TEST_CASE("the deployed policy's act allocates nothing", "[deploy][alloc]") {
+  const SmallModel model = initialised_model();
+  Policy<kDims> policy(model);
+  Policy<kDims>::Obs obs = Policy<kDims>::Obs::Random();
+  Policy<kDims>::Obs bad = obs;
+  bad(3) = std::numeric_limits<float>::quiet_NaN();
+  float sum = 0;
+  const Counts c = measure([&] {
+    for (int i = 0; i < 10; ++i) sum += policy.act(obs)(0);
+    sum += policy.act(bad)(0);  // rejected, still no allocation
+  });
+  CHECK(c.news == 0);
+  CHECK(c.mallocs == 0);
+  CHECK(std::isfinite(sum));
+  CHECK(policy.rejected() == 1);
+}
+
+TEST_CASE("the agent's act allocates nothing after its first plan", "[agent][alloc]") {
+  AgentConfig config;
+  config.episode_length = 50;
+  ThreadPool pool(2);
+  Agent<kDims> agent(config, 1000, pool);
+  Agent<kDims>::Obs obs = Agent<kDims>::Obs::Random();
+  const Counts c = measure([&] {
+    agent.act(obs, {.first_step = true});
+    agent.act(obs, {.noise = Noise::none, .budget = std::chrono::milliseconds(2)});
+    agent.act(obs, {.policy = ActingPolicy::network});
+    agent.act(obs, {.policy = ActingPolicy::network, .noise = Noise::none});
+    agent.act(obs, {.policy = ActingPolicy::random});
   });
   CHECK(c.news == 0);
   CHECK(c.mallocs == 0);

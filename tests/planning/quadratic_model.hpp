@@ -4,9 +4,9 @@
 // r = -scale · ‖a - a*‖², the terminal value is 0, and the policy prior is a fixed
 // action (it ignores its noise), so policy trajectories are recognisable.
 
-#include "bmpc/math/gaussian.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/tensor.hpp"
+#include "bmpc/planning/model_concept.hpp"
 
 namespace bmpc::test {
 
@@ -22,6 +22,7 @@ struct QuadraticModel {
   Eigen::Matrix<S, A, 1> policy_action = Eigen::Matrix<S, A, 1>::Zero();
 
   Workspace make_workspace(nn::Index) const { return {}; }
+  double discount() const noexcept { return 0.99; }
   void encode(nn::ConstBatchRef<S, A> obs, nn::BatchRef<S, A> z, Workspace&) const noexcept { z = obs; }
   void next(nn::ConstBatchRef<S, A> z, nn::ConstBatchRef<S, A>, nn::BatchRef<S, A> z_next,
             Workspace&) const noexcept {
@@ -34,8 +35,8 @@ struct QuadraticModel {
   void value(nn::ConstBatchRef<S, A>, nn::BatchRef<S, 1> v, Workspace&, Rng&) const noexcept {
     v.setZero();
   }
-  void policy(nn::ConstBatchRef<S, A> z, nn::ConstBatchRef<S, A>, const LogStdBounds&,
-              nn::BatchRef<S, A> action, Workspace&) const noexcept {
+  void policy(nn::ConstBatchRef<S, A> z, nn::ConstBatchRef<S, A>, PolicyQuery, nn::BatchRef<S, A> action,
+              Workspace&) const noexcept {
     for (nn::Index j = 0; j < z.cols(); ++j) action.col(j) = policy_action;
   }
 };

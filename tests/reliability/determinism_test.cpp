@@ -11,11 +11,12 @@ namespace fs = std::filesystem;
 namespace {
 // Trains 600 steps (pretraining, planning, reanalysis, evaluations, checkpoints) into `out`.
 void train(const fs::path& out, int threads, std::uint64_t seed) {
-  Agent<PointMass, kDims> agent(light_config(threads, seed), 600);
+  ThreadPool pool(threads);
+  Agent<kDims> agent(light_config(seed), 600, pool);
   PointMass train_env, eval_env;
   TrainerConfig run = quiet_run(600, out);
   run.env_seed = seed * 1000;
-  Trainer<PointMass, kDims> trainer(agent, train_env, eval_env, run);
+  Trainer trainer(agent, train_env, eval_env, run);
   trainer.run();
 }
 }  // namespace

@@ -44,8 +44,7 @@ struct Glitchy : PointMass {
   }
 };
 
-template <typename Env>
-bool buffer_finite(Agent<Env, kDims>& agent) {
+bool buffer_finite(Agent<kDims>& agent) {
   return agent.buffer().invalid_records() == nullptr;
 }
 
@@ -70,7 +69,7 @@ std::string last_value(const std::string& csv, const std::string& name) {
 TEST_CASE("non-finite observations and rewards drop their episode and are counted", "[reliability]") {
   const int bad_step = GENERATE(0, 10);
   const bool bad_reward = bad_step != 0 && GENERATE(false, true);
-  Agent<Glitchy, kDims> agent(light_config(), 600);
+  Agent<kDims> agent(light_config(), 600);
   Glitchy env, eval_env;
   env.bad_episodes = {1, 4, 5};  // 4 and 5 in a row, below the limit of 3
   env.bad_step = bad_step;
@@ -79,7 +78,7 @@ TEST_CASE("non-finite observations and rewards drop their episode and are counte
   eval_env.bad_step = 5;
   const fs::path dir = temp_dir("nonfinite");
   TrainerConfig run = quiet_run(600, dir);
-  Trainer<Glitchy, kDims> trainer(agent, env, eval_env, run);
+  Trainer trainer(agent, env, eval_env, run);
   trainer.run();
   // Three training episodes and one evaluation episode dropped; the dropped training
   // steps still count, so the run ends at the first whole-episode end at or after 600.
@@ -97,12 +96,12 @@ TEST_CASE("non-finite observations and rewards drop their episode and are counte
 }
 
 TEST_CASE("too many dropped episodes in a row stop the run with a clear error", "[reliability]") {
-  Agent<Glitchy, kDims> agent(light_config(), 600);
+  Agent<kDims> agent(light_config(), 600);
   Glitchy env;
   env.bad_episodes = {2, 3, 4};
   TrainerConfig run = quiet_run(600);
   run.eval_episodes = 0;
-  Trainer<Glitchy, kDims> trainer(agent, env, env, run);
+  Trainer trainer(agent, env, env, run);
   try {
     trainer.run();
     FAIL("no error");
@@ -114,15 +113,16 @@ TEST_CASE("too many dropped episodes in a row stop the run with a clear error", 
 }
 
 TEST_CASE("non-finite weights are restored from the last good state and counted", "[reliability]") {
-  Agent<PointMass, kDims> agent(light_config(), 1000);
+  Agent<kDims> agent(light_config(), 1000);
   PointMass env;
   TrainerConfig run = quiet_run(300);
   run.eval_episodes = 0;
-  Trainer<PointMass, kDims> trainer(agent, env, env, run);
+  Trainer trainer(agent, env, env, run);
   trainer.run();  // stores 6 episodes; the last add_episode kept the good state
   auto& m = agent.model();
+  auto& learner = agent.learner();
   const nn::Arena<float> good_model = m.model_params(), good_policy = m.policy_params();
-  const nn::Arena<float> good_target = m.target_value_params();
+  const nn::Arena<float> good_target = learner.target_value_params();
   const Observation<4> obs = PointMass{}.reset(3);
 
   SECTION("in the model: the update is skipped and the weights restored") {
@@ -137,44 +137,44 @@ TEST_CASE("non-finite weights are restored from the last good state and counted"
   }
   SECTION("in the policy: acting restores them and still returns a finite action") {
     m.policy_params()(3) = std::numeric_limits<float>::infinity();
-    CHECK(agent.act(obs, true, true, ActingPolicy::network).action.allFinite());
+    CHECK(agent.act(obs, {.policy = ActingPolicy::network, .first_step = true, .noise = Noise::none}).action.allFinite());
     CHECK(agent.restored_weights() == 1);
     CHECK(m.policy_params() == good_policy);
     // The planner may still find a finite action (its prior samples score 0, the others
     // not); the next update finds the weights then.
     m.policy_params()(5) = kNaN;
-    CHECK(agent.act(obs, true, false, ActingPolicy::planner).action.allFinite());
+    CHECK(agent.act(obs, {.policy = ActingPolicy::planner, .first_step = true}).action.allFinite());
     agent.update();
     CHECK(agent.restored_weights() == 2);
     CHECK(agent.weights_finite());
   }
   SECTION("in the model, mid-episode: the planner's next action is from the restored weights") {
-    CHECK(agent.act(obs, true, false, ActingPolicy::planner).action.allFinite());  // sets the warm start
+    CHECK(agent.act(obs, {.policy = ActingPolicy::planner, .first_step = true}).action.allFinite());  // sets the warm start
     m.model_params().head(64).setConstant(kNaN);
-    CHECK(agent.act(obs, false, false, ActingPolicy::planner).action.allFinite());
+    CHECK(agent.act(obs, {.policy = ActingPolicy::planner}).action.allFinite());
     CHECK(agent.restored_weights() == 1);
     CHECK(m.model_params() == good_model);
   }
   SECTION("in the value target and the optimiser: found by the next update") {
     const bool target = GENERATE(true, false);
-    if (target) m.target_value_params()(0) = kNaN;
-    else m.rest_adam().exp_avg_sq(0) = kNaN;
+    if (target) learner.target_value_params()(0) = kNaN;
+    else learner.rest_adam().exp_avg_sq(0) = kNaN;
     // A non-finite target fails the TD targets at once; a non-finite moment turns its
     // parameter non-finite in the first step, and that fails the next update.
     agent.update();
     agent.update();
     CHECK(agent.restored_weights() == 1);
-    CHECK(m.target_value_params().allFinite());
-    CHECK(m.rest_adam().exp_avg_sq.allFinite());
+    CHECK(learner.target_value_params().allFinite());
+    CHECK(learner.rest_adam().exp_avg_sq.allFinite());
     CHECK(agent.weights_finite());
   }
   SECTION("the counter is saved in checkpoints") {
     m.model_params()(0) = kNaN;
     agent.update();
     const fs::path dir = temp_dir("restored");
-    save_checkpoint(agent, dir / "c.bin", RunState{300, 6, 0, 0, 2});
-    Agent<PointMass, kDims> other(light_config(), 1000);
-    const RunState back = load_checkpoint(other, dir / "c.bin");
+    save_training_checkpoint(agent, TrainerConfig{}, RunState{300, 6, 0, 0, 2}, dir / "c.bin");
+    Agent<kDims> other(light_config(), 1000);
+    const RunState back = load_training_checkpoint(other, dir / "c.bin");
     CHECK(back.dropped_episodes == 2);
     CHECK(other.restored_weights() == 1);
     fs::remove_all(dir);
@@ -185,7 +185,7 @@ TEST_CASE("non-finite weights are restored from the last good state and counted"
 namespace {
 // Point mass that corrupts the agent's weights at one step of a run, as a bit flip would.
 struct Corrupting : PointMass {
-  Agent<Corrupting, kDims>* agent = nullptr;
+  Agent<kDims>* agent = nullptr;
   long at = 0, steps = 0;
   StepResult<4> step(const ActionVector<2>& a) {
     if (++steps == at) agent->model().model_params()(42) = kNaN;
@@ -195,12 +195,12 @@ struct Corrupting : PointMass {
 }  // namespace
 
 TEST_CASE("a run recovers from weights corrupted mid-run", "[reliability]") {
-  Agent<Corrupting, kDims> agent(light_config(), 400);
+  Agent<kDims> agent(light_config(), 400);
   Corrupting env;
   env.agent = &agent;
   env.at = 4 * 50 + 160;  // after the first evaluation's 2 + 2 episodes: training step 160
   const fs::path dir = temp_dir("corrupting");
-  Trainer<Corrupting, kDims> trainer(agent, env, env, quiet_run(400, dir));
+  Trainer trainer(agent, env, env, quiet_run(400, dir));
   trainer.run();
   CHECK(agent.restored_weights() == 1);
   CHECK(agent.weights_finite());
@@ -237,10 +237,10 @@ int with_file_size_limit(rlim_t limit, F body) {
 
 TEST_CASE("a full disk is a clear error and leaves the previous checkpoint intact", "[reliability]") {
   const fs::path dir = temp_dir("full_disk");
-  Agent<PointMass, kDims> agent(light_config(), 600);
+  Agent<kDims> agent(light_config(), 600);
   PointMass env;
   TrainerConfig run = quiet_run(200, dir);
-  Trainer<PointMass, kDims> trainer(agent, env, env, run);
+  Trainer trainer(agent, env, env, run);
   trainer.run();
   const std::string saved = read_text(dir / "checkpoint.bin");
   REQUIRE(saved.size() > 10'000);
@@ -248,7 +248,7 @@ TEST_CASE("a full disk is a clear error and leaves the previous checkpoint intac
   // A save that runs out of space: Error saying so, the old file unchanged, no temporary.
   const int save = with_file_size_limit(saved.size() / 2, [&] {
     try {
-      save_checkpoint(agent, dir / "checkpoint.bin", RunState{});
+      save_training_checkpoint(agent, TrainerConfig{}, RunState{}, dir / "checkpoint.bin");
     } catch (const Error& e) {
       return std::string(e.what()).find("failed (disk full?)") != std::string::npos ? 0 : 2;
     }
@@ -257,17 +257,18 @@ TEST_CASE("a full disk is a clear error and leaves the previous checkpoint intac
   CHECK(save == 0);
   CHECK(read_text(dir / "checkpoint.bin") == saved);
   CHECK_FALSE(fs::exists(dir / "checkpoint.bin.tmp"));
-  Agent<PointMass, kDims> other(light_config(), 600);
-  CHECK(load_checkpoint(other, dir / "checkpoint.bin").step == 200);
+  Agent<kDims> other(light_config(), 600);
+  CHECK(load_training_checkpoint(other, dir / "checkpoint.bin").step == 200);
 
-  // A training run whose metrics can no longer grow stops with a clear error.
+  // A training run whose metrics can no longer grow stops with a clear error (the
+  // limit holds the run's config.toml, written first, but not 20 episodes of metrics).
   const fs::path dir2 = temp_dir("full_disk_metrics");
-  const int metrics = with_file_size_limit(600, [&] {
-    Agent<PointMass, kDims> a(light_config(), 400);
+  const int metrics = with_file_size_limit(2500, [&] {
+    Agent<kDims> a(light_config(), 1000);
     PointMass e;
-    TrainerConfig r = quiet_run(400, dir2);
+    TrainerConfig r = quiet_run(1000, dir2);
     r.checkpoint_every = 0;  // the metrics fill the space first
-    Trainer<PointMass, kDims> t(a, e, e, r);
+    Trainer t(a, e, e, r);
     try {
       t.run();
     } catch (const Error& err) {
@@ -283,9 +284,9 @@ TEST_CASE("a full disk is a clear error and leaves the previous checkpoint intac
 TEST_CASE("an output folder that cannot be created or written is a clear error", "[reliability]") {
   const fs::path dir = temp_dir("unwritable");
   std::ofstream(dir / "file") << "not a folder";
-  Agent<PointMass, kDims> agent(light_config(), 200);
+  Agent<kDims> agent(light_config(), 200);
   PointMass env;
-  Trainer<PointMass, kDims> trainer(agent, env, env, quiet_run(200, dir / "file" / "run"));
+  Trainer trainer(agent, env, env, quiet_run(200, dir / "file" / "run"));
   CHECK_THROWS_WITH(trainer.run(), Contains("cannot create the output folder") && Contains("file/run"));
   CHECK_THROWS_WITH(save_checkpoint(agent, dir / "file" / "c.bin"), Contains("cannot open") && Contains("c.bin.tmp"));
   fs::remove_all(dir);
@@ -295,7 +296,7 @@ namespace {
 // A valid checkpoint's bytes, with one int64 of section `name` replaced and the checksum
 // recomputed, so that only the loader's consistency checks can reject it.
 std::vector<char> with_value(std::vector<char> bytes, const std::string& name, std::size_t index, std::int64_t v) {
-  const std::size_t payload_at = 8 + 4 + 4 + 36 + 8;
+  const std::size_t payload_at = 8 + 4 + 4 + 4 + 4 + 4 + 36 + 8;  // magic, version, order, kind, scalar, count, dims, size
   std::size_t p = payload_at;
   for (;;) {
     std::uint32_t len = 0;
@@ -318,9 +319,9 @@ std::vector<char> with_value(std::vector<char> bytes, const std::string& name, s
 
 TEST_CASE("a checkpoint with a valid checksum but inconsistent contents is rejected", "[reliability]") {
   const fs::path dir = temp_dir("inconsistent");
-  Agent<PointMass, kDims> agent(light_config(), 600);
+  Agent<kDims> agent(light_config(), 600);
   PointMass env;
-  Trainer<PointMass, kDims> trainer(agent, env, env, quiet_run(200, dir));
+  Trainer trainer(agent, env, env, quiet_run(200, dir));
   trainer.run();
   const std::string text = read_text(dir / "checkpoint.bin");
   const std::vector<char> bytes(text.begin(), text.end());
@@ -337,21 +338,24 @@ TEST_CASE("a checkpoint with a valid checksum but inconsistent contents is rejec
       {"buffer.state", 4, 5, "not contiguous"},
       {"buffer.state", 5, 1, "lengths do not fit"},
       {"buffer.state", 6, 9, "ids are not increasing"},
-      {"counters", 1, -4, "a counter is negative"},
-      {"run", 0, -1, "the run position is negative"},
-      {"rng.agent", 0, 0, "all zero"},
-      {"faults", 1, -1, "fault counter is negative"},
+      {"agent.counters", 1, -4, "section 'agent.counters' is invalid: a count is negative"},
+      {"trainer.step", 0, -1, "section 'trainer.step' is invalid: a count is negative"},
+      {"agent.rng", 0, 0, "all zero"},
+      {"agent.counters", 4, -1, "section 'agent.counters' is invalid: a count is negative"},
+      {"planner.has_warm_start", 0, 2, "a flag is neither 0 nor 1"},
+      {"learner.adam.rest.step", 0, std::int64_t{1} << 60, "a count is negative or out of range"},
   };
-  Agent<PointMass, kDims> target(light_config(), 600);
+  Agent<kDims> target(light_config(), 600);
   const nn::Arena<float> before = target.model().model_params();
   for (const Case& c : cases) {
     INFO(c.section << "[" << c.index << "] = " << c.value);
     auto bad = with_value(bytes, c.section, c.index, c.value);
-    if (std::string(c.section) == "rng.agent") {
+    if (std::string(c.section) == "agent.rng") {
       for (std::size_t i = 1; i < 4; ++i) bad = with_value(bad, c.section, i, 0);
     }
-    const io::CheckpointReader reader(std::move(bad), "crafted", io::CheckpointHeader::of(kDims, 4));
-    CHECK_THROWS_WITH(load_checkpoint(target, reader), Contains("checkpoint crafted: ") && Contains(c.message));
+    const fs::path crafted = dir / "crafted.bin";
+    std::ofstream(crafted, std::ios::binary).write(bad.data(), static_cast<std::streamsize>(bad.size()));
+    CHECK_THROWS_WITH(load_training_checkpoint(target, crafted), Contains("crafted.bin: ") && Contains(c.message));
     CHECK(target.model().model_params() == before);
     CHECK(target.buffer().size() == 0);
   }

@@ -113,8 +113,8 @@ TEST_CASE("SIGKILL at random moments and inside saves never loses the checkpoint
     if (fs::exists(run / "checkpoint.bin.tmp")) ++inside_saves;
     // The latest or the previous checkpoint is there and loads, and it never goes back.
     if (fs::exists(run / "checkpoint.bin")) {
-      Agent<PointMass, kDims> agent(light_config(), kSteps);
-      const RunState at = load_checkpoint(agent, run / "checkpoint.bin");
+      Agent<kDims> agent(light_config(), kSteps);
+      const RunState at = load_training_checkpoint(agent, run / "checkpoint.bin");
       CHECK(at.step >= last_step);
       last_step = at.step;
       ++loads;

@@ -29,7 +29,7 @@ long resident_kib() {
 }
 
 struct Checked;
-using LongAgent = bmpc::Agent<Checked, kDims>;
+using LongAgent = bmpc::Agent<kDims>;
 
 // The point mass, checking the agent's buffer at every reset and printing a line each
 // time another capacity's worth of records has been added.
@@ -81,15 +81,16 @@ int main(int argc, char** argv) {
     return 2;
   }
   try {
-    bmpc::AgentConfig config = light_config(threads);
+    bmpc::AgentConfig config = light_config();
     config.buffer_capacity = capacity;
-    LongAgent agent(config, laps * capacity);  // the capacity is set: the run length does not size it
+    bmpc::ThreadPool pool(threads);
+    LongAgent agent(config, laps * capacity, pool);  // the capacity is set: the run length does not size it
     Checked env;
     env.agent = &agent;
     // Enough steps for `laps` capacities of records, and one more episode to check the last.
     bmpc::TrainerConfig run = quiet_run(laps * capacity * 50 / 51 + 100);
     run.eval_episodes = 0;
-    bmpc::Trainer<Checked, kDims> trainer(agent, env, env, run);
+    bmpc::Trainer trainer(agent, env, env, run);
     std::printf(" lap  records    stored  reanalyses  resident KiB\n");
     trainer.run();
     const long growth = env.last_kib - env.first_lap_kib;

@@ -20,11 +20,12 @@ int main(int argc, char** argv) {
     const long steps = std::atol(argv[2]);
     const int threads = std::atoi(argv[3]);
     using namespace reliability;
-    bmpc::Agent<bmpc::PointMass, kDims> agent(light_config(threads), steps);
+    bmpc::ThreadPool pool(threads);
+    bmpc::Agent<kDims> agent(light_config(), steps, pool);
     bmpc::PointMass train_env, eval_env;
     bmpc::TrainerConfig run = quiet_run(steps, out);
     run.checkpoint_every = 1;
-    bmpc::Trainer<bmpc::PointMass, kDims> trainer(agent, train_env, eval_env, run);
+    bmpc::Trainer trainer(agent, train_env, eval_env, run);
     if (std::filesystem::exists(trainer.checkpoint_path())) trainer.resume(trainer.checkpoint_path());
     trainer.run();
     return 0;

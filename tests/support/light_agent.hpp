@@ -1,5 +1,5 @@
 #pragma once
-// The small point-mass agent of the agent and reliability tests: the spec's defaults
+// The small point-mass agent of the agent and reliability tests: the defaults
 // with a lighter planner and 50-step episodes, so that whole runs (pretraining,
 // planning, reanalysis, evaluation, checkpoints) take seconds.
 
@@ -12,7 +12,7 @@ namespace bmpc::test {
 
 inline constexpr Dims kLightDims{.obs = 4, .action = 2, .latent = 16, .mlp = 32, .enc = 16};
 
-inline AgentConfig light_config(int threads = 1, std::uint64_t seed = 1) {
+inline AgentConfig light_config(std::uint64_t seed = 1) {
   AgentConfig c;
   c.episode_length = 50;
   c.seed_steps = 120;
@@ -21,7 +21,6 @@ inline AgentConfig light_config(int threads = 1, std::uint64_t seed = 1) {
   c.planner.num_elites = 8;
   c.planner.num_pi_trajs = 4;
   c.planner.iterations = 2;
-  c.planner.threads = threads;
   c.seed = seed;
   return c;
 }

@@ -7,11 +7,11 @@
 
 namespace bmpc::test {
 
-/// Applies `mutate` to a default `Config` and expects validate() to throw a ConfigError
-/// whose message contains `fragment`.
+/// Applies `mutate` to `base` (a default `Config` unless given) and expects validate()
+/// to throw a ConfigError whose message contains `fragment`.
 template <typename Config, typename Mutate>
-void check_rejects(Mutate mutate, const char* fragment) {
-  Config c;
+void check_rejects(Mutate mutate, const char* fragment, const Config& base = Config{}) {
+  Config c = base;
   mutate(c);
   try {
     c.validate();

@@ -1,10 +1,9 @@
 #pragma once
-// The command lines of bmpc-train and bmpc-eval, and the run.txt that bmpc-train writes
-// beside its checkpoint; shared by the programs and the command-line fuzzer.
+// The command lines of bmpc-train and bmpc-eval; shared by the programs and the
+// command-line fuzzer.
 
 #include <CLI/CLI.hpp>
 
-#include <istream>
 #include <string>
 
 #include "programs/options.hpp"
@@ -39,23 +38,12 @@ inline void add_train_options(CLI::App& app, TrainOptions& o, bool& list) {
 // bmpc-eval's options.
 inline void add_eval_options(CLI::App& app, EvalOptions& o) {
   app.option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
-  app.add_option("checkpoint", o.checkpoint, "checkpoint file (checkpoint.bin of a bmpc-train run)")
+  app.add_option("checkpoint", o.checkpoint, "checkpoint.bin or policy.bin of a bmpc-train run")
       ->required()->check(CLI::ExistingFile);
-  app.add_option("--task", o.task, "task (default: from run.txt beside the checkpoint)");
-  app.add_option("--preset", o.preset, "model preset (default: from run.txt beside the checkpoint)");
+  app.add_option("--task", o.task, "task (default: the one the checkpoint records)");
+  app.add_option("--preset", o.preset, "model preset (default: the compiled one of the file's sizes)");
   app.add_option("--episodes", o.episodes, "episodes per policy")->capture_default_str()->check(CLI::PositiveNumber);
   app.add_option("--threads", o.threads, "planner threads")->capture_default_str()->check(CLI::Range(1, 256));
-}
-
-// Task and preset from a run.txt ("key=value" lines), where the command line gave none.
-inline void read_run_text(std::istream& in, EvalOptions& o) {
-  for (std::string line; std::getline(in, line);) {
-    const auto eq = line.find('=');
-    if (eq == std::string::npos) continue;
-    const std::string key = line.substr(0, eq), value = line.substr(eq + 1);
-    if (key == "task" && o.task.empty()) o.task = value;
-    if (key == "preset" && o.preset.empty()) o.preset = value;
-  }
 }
 
 }  // namespace programs

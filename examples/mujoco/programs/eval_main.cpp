@@ -1,11 +1,15 @@
-// bmpc-eval: loads a bmpc-train checkpoint and reports the mean ± std return of the MPC
-// policy and of the network policy over N episodes.
+// bmpc-eval: loads a bmpc-train checkpoint (or its exported policy.bin) and reports the
+// mean ± std return of the MPC policy and of the network policy over N episodes. The
+// task, the sizes and the planner's settings come from the file itself.
 
 #include <cstdio>
 #include <exception>
-#include <fstream>
 #include <string>
 
+#include <bmpc/agent/trainer.hpp>
+#include <bmpc/io/checkpoint.hpp>
+
+#include "dmc/task.hpp"
 #include "programs/cli.hpp"
 
 int main(int argc, char** argv) {
@@ -15,13 +19,23 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   try {
-    std::ifstream run_txt(programs::run_file(o.checkpoint.parent_path()));
-    programs::read_run_text(run_txt, o);
-    if (o.task.empty() || o.preset.empty()) {
-      std::fprintf(stderr, "error: no run.txt beside %s; give --task and --preset\n", o.checkpoint.c_str());
+    const bmpc::io::CheckpointReader file(o.checkpoint);
+    const bmpc::Dims dims = file.header().sizes();
+    if (o.task.empty() && file.has("config.trainer")) o.task = bmpc::read_trainer_config(file).task;
+    if (file.has("trainer.step")) file.read_values("trainer.step", &o.step, 1);
+    if (o.task.empty()) {
+      std::fprintf(stderr, "error: %s records no task; give --task\n", o.checkpoint.c_str());
       return 2;
     }
-    return programs::find_instance(o.task, o.preset).evaluate(o);
+    const dmc::TaskInfo task = dmc::task_info(o.task);  // throws for an unknown task
+    if (task.obs_dim != dims.obs || task.action_dim != dims.action) {
+      std::fprintf(stderr, "error: %s holds an agent of obs %d, action %d; %s has obs %d, action %d\n",
+                   o.checkpoint.c_str(), dims.obs, dims.action, o.task.c_str(), task.obs_dim, task.action_dim);
+      return 1;
+    }
+    const auto& instance = programs::find_instance(dims, o.preset);
+    o.preset = instance.preset;
+    return instance.evaluate(o);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
     return 1;

@@ -2,6 +2,8 @@
 // What bmpc-train and bmpc-eval ask of an agent instantiation, and the table of
 // instantiations (one per task size and model preset, each compiled in its own file).
 
+#include <bmpc/model/dims.hpp>
+
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -18,25 +20,25 @@ struct TrainOptions {
   int eval_episodes = 10;
   long checkpoint_every = 10'000;
   long stop_at = -1;     // stop at the first episode end at or after this step (-1: run to steps)
-  long seed_steps = -1;  // -1: the spec's max(1000, 5 · episode length) = 2500
+  long seed_steps = -1;  // -1: max(1000, 5 · episode length) = 2500
   bool no_timing = false;  // leave the timing columns of metrics.csv empty (reproducible files)
   std::filesystem::path out;
   std::filesystem::path resume;
 };
 
 struct EvalOptions {
-  std::string task;
-  std::string preset;
+  std::string task;    // empty: the one the checkpoint records
+  std::string preset;  // empty: the compiled preset of the file's sizes
   std::filesystem::path checkpoint;
   int episodes = 10;
   int threads = 2;
   long seed = 1;
+  long step = -1;  // the training step the file was written at (-1: not recorded)
 };
 
 // One compiled agent: sizes, preset name and entry points.
 struct Instance {
-  int obs_dim;
-  int action_dim;
+  bmpc::Dims dims;
   const char* preset;
   const char* sizes;  // "latent 64, mlp 128, enc 64"
   int (*train)(const TrainOptions&);
@@ -47,8 +49,8 @@ struct Instance {
 const std::vector<Instance>& instances();
 // The instance for a task and preset; throws std::invalid_argument naming what exists.
 const Instance& find_instance(const std::string& task, const std::string& preset);
-
-// The file next to a checkpoint that records how its run was started.
-inline std::filesystem::path run_file(const std::filesystem::path& dir) { return dir / "run.txt"; }
+// The instance of exactly these sizes (and of `preset` unless it is empty); throws
+// std::invalid_argument naming what exists.
+const Instance& find_instance(const bmpc::Dims& dims, const std::string& preset);
 
 }  // namespace programs

@@ -5,7 +5,6 @@
 #include <bmpc/bmpc.hpp>
 
 #include <cstdio>
-#include <fstream>
 #include <memory>
 #include <unistd.h>
 
@@ -15,13 +14,11 @@
 
 namespace programs {
 
-template <int Obs, int Act>
-bmpc::AgentConfig agent_config(long seed, int threads, long seed_steps = -1) {
+inline bmpc::AgentConfig agent_config(long seed, long seed_steps = -1) {
   bmpc::AgentConfig config;
   config.seed_steps = seed_steps;
   config.episode_length = dmc::kAgentStepsPerEpisode;
   config.seed = static_cast<std::uint64_t>(seed);
-  config.planner.threads = threads;
   return config;
 }
 
@@ -35,9 +32,11 @@ int train(const TrainOptions& o) {
   using Env = dmc::DmcEnv<Obs, Act>;
   Env train_env = dmc::make_dmc_env<Obs, Act>(o.task);
   Env eval_env = dmc::make_dmc_env<Obs, Act>(o.task);
-  auto agent = std::make_unique<bmpc::Agent<Env, D>>(agent_config<Obs, Act>(o.seed, o.threads, o.seed_steps), o.steps);
+  bmpc::ThreadPool pool(o.threads);
+  auto agent = std::make_unique<bmpc::Agent<D>>(agent_config(o.seed, o.seed_steps), o.steps, pool);
 
   bmpc::TrainerConfig run;
+  run.task = o.task;
   run.total_steps = o.steps;
   run.eval_every = o.eval_every;
   run.eval_episodes = o.eval_episodes;
@@ -48,12 +47,9 @@ int train(const TrainOptions& o) {
   run.progress_is_terminal = isatty(fileno(stdout)) != 0;
   run.progress_interval = 15.0;
   run.timing_columns = !o.no_timing;
-  bmpc::Trainer<Env, D> trainer(*agent, train_env, eval_env, run);
+  bmpc::Trainer trainer(*agent, train_env, eval_env, run);
   if (!o.resume.empty()) trainer.resume(o.resume);
 
-  std::filesystem::create_directories(o.out);
-  std::ofstream(run_file(o.out)) << "task=" << o.task << "\npreset=" << o.preset << "\nsteps=" << o.steps
-                                 << "\nseed=" << o.seed << '\n';
   std::printf("BMPC on %s (obs %d, action %d, preset %s: latent %d, mlp %d, enc %d), %ld steps, seed %ld, %d threads\n",
               o.task.c_str(), Obs, Act, o.preset.c_str(), D.latent, D.mlp, D.enc, o.steps, o.seed, o.threads);
   std::fflush(stdout);
@@ -70,28 +66,53 @@ int train(const TrainOptions& o) {
     print_eval("final evaluation", trainer.last_eval(bmpc::ActingPolicy::planner),
                trainer.last_eval(bmpc::ActingPolicy::network));
   }
-  std::printf("metrics: %s\ncheckpoint: %s\n", trainer.metrics_path().c_str(), trainer.checkpoint_path().c_str());
+  std::printf("metrics: %s\ncheckpoint: %s\npolicy: %s\n", trainer.metrics_path().c_str(),
+              trainer.checkpoint_path().c_str(), trainer.policy_path().c_str());
   return 0;
 }
 
+// Mean and standard deviation of `episodes` returns of `decide(obs, first_step)`.
+template <typename Env, typename Decide>
+bmpc::EvalResult evaluate_episodes(Env& env, int episodes, long seed, Decide&& decide) {
+  std::vector<double> returns;
+  for (int e = 0; e < episodes; ++e) {
+    auto obs = env.reset(1'000'000'007ull + static_cast<std::uint64_t>(seed) * 1000 + static_cast<std::uint64_t>(e));
+    double total = 0;
+    for (int t = 0; t < dmc::kAgentStepsPerEpisode; ++t) {
+      const auto r = env.step(decide(obs, t == 0));
+      total += r.reward;
+      obs = r.observation;
+      if (r.terminated || r.truncated) break;
+    }
+    returns.push_back(total);
+  }
+  bmpc::EvalResult out;
+  out.episodes = episodes;
+  for (double r : returns) out.mean += r / episodes;
+  for (double r : returns) out.std += (r - out.mean) * (r - out.mean) / episodes;
+  out.std = std::sqrt(out.std);
+  return out;
+}
+
+// Evaluates the inference model of a checkpoint or exported file: the planner with the
+// settings the file records, and the network policy alone (no learner, no buffer).
 template <int Obs, int Act, bmpc::Dims D>
 int evaluate(const EvalOptions& o) {
   using Env = dmc::DmcEnv<Obs, Act>;
   Env env = dmc::make_dmc_env<Obs, Act>(o.task);
-  // A checkpoint of any run length loads: its newest stored episodes move into this
-  // agent's two-episode buffer, which evaluation does not use.
-  auto agent = std::make_unique<bmpc::Agent<Env, D>>(agent_config<Obs, Act>(o.seed, o.threads),
-                                                     2L * dmc::kAgentStepsPerEpisode);
-  bmpc::TrainerConfig run;
-  run.eval_episodes = o.episodes;
-  run.progress = nullptr;
-  bmpc::Trainer<Env, D> trainer(*agent, env, env, run);
-  trainer.resume(o.checkpoint);
-  std::printf("%s at step %lld (%s, preset %s)\n", o.checkpoint.c_str(), static_cast<long long>(trainer.state().step),
-              o.task.c_str(), o.preset.c_str());
-  const auto mpc = trainer.evaluate(bmpc::ActingPolicy::planner);
-  const auto policy = trainer.evaluate(bmpc::ActingPolicy::network);
-  print_eval("evaluation", mpc, policy);
+  auto file = bmpc::load_model<D>(o.checkpoint);
+  bmpc::Policy<D> policy(file.model);
+  bmpc::ThreadPool pool(o.threads);
+  bmpc::Mppi planner(file.model, file.config.planner, pool, 1, static_cast<std::uint64_t>(o.seed));
+  std::printf("%s", o.checkpoint.c_str());
+  if (o.step >= 0) std::printf(" at step %ld", o.step);
+  std::printf(" (%s, preset %s)\n", o.task.c_str(), o.preset.c_str());
+  const auto mpc = evaluate_episodes(env, o.episodes, o.seed, [&](const bmpc::Observation<Obs>& obs, bool first) {
+    return planner.plan(file.model, obs, {.first_step = first, .noise = bmpc::Noise::none}).action;
+  });
+  const auto network = evaluate_episodes(env, o.episodes, o.seed,
+                                         [&](const bmpc::Observation<Obs>& obs, bool) { return policy.act(obs); });
+  print_eval("evaluation", mpc, network);
   return 0;
 }
 

@@ -20,7 +20,7 @@ int main(int argc, char** argv) {
         const auto info = dmc::task_info(name);
         std::printf("%-18s obs %2d  action %d  presets:", name.c_str(), info.obs_dim, info.action_dim);
         for (const auto& i : programs::instances()) {
-          if (i.obs_dim == info.obs_dim && i.action_dim == info.action_dim) std::printf(" %s", i.preset);
+          if (i.dims.obs == info.obs_dim && i.dims.action == info.action_dim) std::printf(" %s", i.preset);
         }
         std::printf("\n");
       }

@@ -1,22 +1,32 @@
 #pragma once
 /// \file
-/// \brief `Agent<Env, Dims>`: the world model, the planner and the replay buffer, with
-/// acting (planner, network policy or random), the update with lazy reanalyze, and the
-/// episode bookkeeping (spec §2–§6).
+/// \brief `Agent<D>`: the learner (with its model), the planner and the replay buffer,
+/// with acting (planner, network policy or random), the update with lazy reanalyze,
+/// the last good state, and the agent's checkpoint sections (docs/algorithm.md §2–§6).
+/// It knows no environment type: the Trainer brings one.
 
 #include <Eigen/Core>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <limits>
+#include <memory>
+#include <optional>
 #include <string>
 
 #include "bmpc/agent/config.hpp"
 #include "bmpc/buffer/replay_buffer.hpp"
 #include "bmpc/env/environment.hpp"
 #include "bmpc/error.hpp"
+#include "bmpc/io/checkpoint.hpp"
+#include "bmpc/io/config_text.hpp"
+#include "bmpc/io/state.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/model/dims.hpp"
-#include "bmpc/model/world_model.hpp"
+#include "bmpc/model/learner.hpp"
+#include "bmpc/model/model.hpp"
 #include "bmpc/planning/mppi.hpp"
+#include "bmpc/planning/thread_pool.hpp"
 
 namespace bmpc {
 
@@ -27,19 +37,21 @@ enum class ActingPolicy {
   random,   ///< uniform in [-1, 1] (the seed phase)
 };
 
-/// \brief A BMPC agent for environment type `Env`, with sizes `D`.
-/// \tparam Env an Environment whose obs_dim and action_dim equal D.obs and D.action
-/// \tparam D   the sizes, e.g. Preset1M<Env::obs_dim, Env::action_dim>
-template <typename Env, Dims D>
-class Agent {
-  static_assert(check_environment<Env>());
-  static_assert(!HasObservationSize<Env> || Env::obs_dim == D.obs,
-                "bmpc::Agent: the environment's obs_dim differs from Dims::obs");
-  static_assert(!HasActionSize<Env> || Env::action_dim == D.action,
-                "bmpc::Agent: the environment's action_dim differs from Dims::action");
+/// \brief How act() chooses an action.
+struct ActOptions {
+  ActingPolicy policy = ActingPolicy::planner;  ///< who chooses
+  bool first_step = false;                      ///< the episode's first step (no warm start)
+  Noise noise = Noise::explore;                 ///< Noise::none: planner a = a*, network a = tanh(μ)
+  std::chrono::nanoseconds budget{0};           ///< planner time budget (PlanOptions::budget); 0: none
+};
 
+/// \brief A BMPC agent with sizes `D`.
+/// \tparam D the sizes, e.g. Preset1M<24, 6>
+template <Dims D>
+class Agent {
  public:
-  using Model = WorldModel<D, float>;             ///< the world model
+  using Model = bmpc::Model<D, float>;            ///< the inference model
+  using Learner = bmpc::Learner<D, float>;        ///< what trains it
   using Planner = Mppi<Model>;                    ///< the MPPI planner over the model
   using Buffer = ReplayBuffer<D.obs, D.action>;   ///< the replay buffer
   using Obs = Observation<D.obs>;                 ///< one observation
@@ -49,99 +61,95 @@ class Agent {
 
   /// What act() chose and, for planner actions, the plan's expert distribution.
   struct Decision {
-    Action action;     ///< the action to take, in [-1, 1]
-    Action mean;       ///< a* (NaN unless planned)
-    Action std;        ///< σ₀ (NaN unless planned)
-    float value = 0;   ///< G* (NaN unless planned)
+    Action action;       ///< the action to take, in [-1, 1]
+    Action mean;         ///< a* (NaN unless planned)
+    Action std;          ///< σ₀ (NaN unless planned)
+    float value = 0;     ///< G* (NaN unless planned)
+    int iterations = 0;  ///< MPPI iterations run (0 unless planned)
   };
 
-  /// Builds an agent for a run of `total_steps` (sizes the buffer; see AgentConfig).
-  Agent(const AgentConfig& config, long total_steps)
-      : config_(config.resolved(total_steps)),
-        model_(config_.model, config_.seed),
-        planner_(model_, config_.planner,
-                 std::max<Index>(1, Index{config_.reanalyze_batch_size} * config_.reanalyze_horizon),
-                 config_.seed + 1),
-        buffer_(config_.buffer_capacity),
-        rng_(config_.seed + 2),
-        act_ws_(model_.make_workspace(1)) {
-    keep_good_state();
-  }
+  /// Builds an agent for a run of `total_steps` (sizes the buffer; see AgentConfig),
+  /// planning on the calling thread alone.
+  Agent(const AgentConfig& config, long total_steps) : Agent(config, total_steps, nullptr) {}
+
+  /// Builds an agent whose planner and learner run on `pool`, which must outlive it.
+  Agent(const AgentConfig& config, long total_steps, ThreadPool& pool) : Agent(config, total_steps, &pool) {}
 
   Agent(const Agent&) = delete;
   Agent& operator=(const Agent&) = delete;
 
   /// The resolved configuration (see AgentConfig::resolved).
   const AgentConfig& config() const noexcept { return config_; }
-  /// The world model.
-  Model& model() noexcept { return model_; }
-  /// The world model.
-  const Model& model() const noexcept { return model_; }
+  /// The inference model.
+  Model& model() noexcept { return learner_.model(); }
+  /// The inference model.
+  const Model& model() const noexcept { return learner_.model(); }
+  /// The learner.
+  Learner& learner() noexcept { return learner_; }
+  /// The learner.
+  const Learner& learner() const noexcept { return learner_; }
   /// The planner.
   Planner& planner() noexcept { return planner_; }
+  /// The planner.
+  const Planner& planner() const noexcept { return planner_; }
   /// The replay buffer.
   Buffer& buffer() noexcept { return buffer_; }
+  /// The replay buffer.
+  const Buffer& buffer() const noexcept { return buffer_; }
+  /// The threads the planner and the learner run on.
+  ThreadPool& pool() noexcept { return *pool_; }
   /// The agent's generator: batch sampling, network-policy noise and random actions.
   Rng& rng() noexcept { return rng_; }
   /// Non-pretraining updates so far (the reanalysis clock).
-  long updates() const noexcept { return updates_; }
+  long updates() const noexcept { return static_cast<long>(counters_[0]); }
   /// All updates so far, pretraining included.
-  long total_updates() const noexcept { return total_updates_; }
+  long total_updates() const noexcept { return static_cast<long>(counters_[1]); }
   /// Reanalyses run so far.
-  long reanalyses() const noexcept { return reanalyses_; }
+  long reanalyses() const noexcept { return static_cast<long>(counters_[2]); }
   /// Updates whose model or policy step was skipped for a non-finite loss or gradient.
-  long skipped_updates() const noexcept { return skipped_; }
+  long skipped_updates() const noexcept { return static_cast<long>(counters_[3]); }
   /// Times non-finite weights were found and the last good state was restored.
-  long restored_weights() const noexcept { return restored_; }
-  /// Sets restored_weights() (checkpoints).
-  void set_restored_weights(long n) noexcept { restored_ = n; }
+  long restored_weights() const noexcept { return static_cast<long>(counters_[4]); }
 
-  /// Whether every parameter, target parameter, optimiser moment and the running scale
-  /// is finite (one pass over the arenas).
-  bool weights_finite() const {
-    const auto& m = model_;
-    auto adam_ok = [](const nn::AdamState<float>& a) { return a.exp_avg.allFinite() && a.exp_avg_sq.allFinite(); };
-    return m.model_params().allFinite() && m.policy_params().allFinite() && m.target_value_params().allFinite() &&
-           adam_ok(m.encoder_adam()) && adam_ok(m.rest_adam()) && adam_ok(m.policy_adam()) &&
-           std::isfinite(m.scale().value());
+  /// The agent's state (docs/design.md, "State"): the model's, the learner's, the
+  /// planner's, then its own counters and generator. The replay buffer writes its own
+  /// sections (ReplayBuffer::write_sections).
+  template <typename V>
+  void visit_state(V&& v) {
+    visit_state_of(*this, v);
   }
-  /// Copies the networks, optimiser states and running scale as the state to fall back
-  /// on, if they are finite (returns whether they were). Done at construction, at
-  /// every add_episode() and by load_checkpoint(); no allocation after the first.
+  /// The agent's state, read only.
+  template <typename V>
+  void visit_state(V&& v) const {
+    visit_state_of(*this, v);
+  }
+
+  /// Whether every trainable value (parameters, target, optimiser moments, running
+  /// scale) is finite.
+  bool weights_finite() const noexcept { return state::all_finite(model(), learner_); }
+  /// Copies the trainable state as the state to fall back on, if it is finite (returns
+  /// whether it was). Done at construction, at every episode end and after a checkpoint
+  /// load; no allocation after the first.
   bool keep_good_state() {
     if (!weights_finite()) return false;
-    good_.model = model_.model_params();
-    good_.policy = model_.policy_params();
-    good_.target = model_.target_value_params();
-    good_.adam[0] = model_.encoder_adam();
-    good_.adam[1] = model_.rest_adam();
-    good_.adam[2] = model_.policy_adam();
-    good_.scale = model_.scale().value();
+    good_.capture(model(), learner_);
     return true;
   }
-  /// Restores updates(), total_updates(), reanalyses() and skipped_updates() (checkpoints).
-  void set_counters(long updates, long total, long reanalyses, long skipped) noexcept {
-    updates_ = updates;
-    total_updates_ = total;
-    reanalyses_ = reanalyses;
-    skipped_ = skipped;
-  }
 
-  /// Chooses an action for `obs`. `first_step`: the episode's first step (no warm
-  /// start). `eval_mode`: no exploration noise (planner: a = a*; network: a = tanh μ).
-  /// A non-finite action restores the last good weights (if they had gone non-finite)
-  /// and chooses again. Throws NumericError for a non-finite observation, or when no
-  /// finite action comes out. Allocates nothing.
-  const Decision& act(const Obs& obs, bool first_step, bool eval_mode,
-                      ActingPolicy policy = ActingPolicy::planner) {
+  /// Chooses an action for `obs`. A non-finite action restores the last good weights
+  /// (if they had gone non-finite) and chooses again. Throws NumericError for a
+  /// non-finite observation, or when no finite action comes out. Allocates nothing.
+  const Decision& act(const Obs& obs, const ActOptions& options = {}) {
     if (!obs.allFinite()) throw NumericError("Agent::act: the observation is not finite");
-    choose(obs, first_step, eval_mode, policy);
+    choose(obs, options);
     // A non-finite action from a finite observation means non-finite weights: fall back
     // on the last good state and choose again.
     if (!decision_.action.allFinite()) {
       if (!restore_if_corrupt()) throw NumericError("Agent::act: the chosen action is not finite");
       planner_.reset();  // the failed plan left a non-finite warm start
-      choose(obs, true, eval_mode, policy);
+      ActOptions again = options;
+      again.first_step = true;
+      choose(obs, again);
       if (!decision_.action.allFinite()) throw NumericError("Agent::act: the chosen action is not finite");
     }
     return decision_;
@@ -159,67 +167,140 @@ class Agent {
     if (!keep_good_state()) restore_if_corrupt();
   }
 
-  /// One update on a sampled batch (spec §3–§5). `pretrain`: no policy step and no
-  /// reanalysis, and the reanalysis clock does not advance. A non-finite loss or
-  /// gradient skips the step (counted); if the weights themselves are not finite, the
+  /// One update on a sampled batch (docs/algorithm.md §3–§5). Pretraining: no policy
+  /// step and no reanalysis, and the reanalysis clock does not advance. A non-finite loss
+  /// or gradient skips the step (counted); if the weights themselves are not finite, the
   /// last good state is restored (counted in restored_weights()).
-  UpdateInfo<float> update(bool pretrain = false) {
-    const int h = config_.model.horizon;
-    buffer_.sample(h, config_.batch_size, rng_, batch_, records_);
+  UpdateInfo<float> update(UpdatePhase phase = UpdatePhase::training) {
+    const bool pretrain = phase == UpdatePhase::pretraining;
+    buffer_.sample(config_.planner.horizon, config_.batch_size, rng_, batch_, records_);
     if (!pretrain) {
-      ++updates_;
-      if (config_.reanalyze_batch_size > 0 && updates_ % config_.reanalyze_interval == 0) reanalyze();
+      ++counters_[0];
+      if (config_.reanalyze_batch_size > 0 && counters_[0] % config_.reanalyze_interval == 0) reanalyze();
     }
-    ++total_updates_;
-    const UpdateInfo<float> info = model_.update(batch_, pretrain);
+    ++counters_[1];
+    const UpdateInfo<float> info = learner_.update(batch_, phase);
     if (info.skipped || (!pretrain && !info.policy_updated)) {
-      ++skipped_;
+      ++counters_[3];
       restore_if_corrupt();
     }
     return info;
   }
 
-  /// The last sampled batch and its ring positions ((H + 1) × batch).
+  /// The last sampled batch.
   const TrainingBatch<D, float>& last_batch() const noexcept { return batch_; }
   /// Ring positions of the last batch's records: (H + 1) × batch, column b for sequence b.
   const Eigen::Matrix<Index, Eigen::Dynamic, Eigen::Dynamic>& last_records() const noexcept { return records_; }
 
+  // ---------------------------------------------------------------- checkpoints
+
+  /// Writes the agent's sections into `out`: its configuration ("config.agent"), its
+  /// state and, with `with_buffer`, the replay buffer's.
+  void write_sections(io::CheckpointWriter& out, bool with_buffer) const {
+    out.add_text("config.agent", io::config_to_text(config_));
+    io::write_state(out, *this);
+    if (with_buffer) buffer_.write_sections(out);
+  }
+
+  /// What a validated file will change in the agent (see check_sections).
+  struct Staged {
+    std::optional<Buffer> buffer;  ///< the stored replay buffer, resized to this agent's capacity
+  };
+
+  /// \brief Validates the agent's sections of `in` without changing anything: the sizes,
+  /// the stored model settings (they must equal this agent's: the weights mean nothing
+  /// under others), every state entry and the replay buffer. Throws CheckpointError
+  /// naming the file and the reason.
+  Staged check_sections(const io::CheckpointReader& in) const {
+    in.require_layout(D, sizeof(float));
+    require_same_model(in, "config.agent", config_.model);
+    io::check_state(in, *this);
+    return Staged{Buffer::read_sections(in, buffer_.capacity())};
+  }
+
+  /// Applies sections validated by check_sections (cannot fail). The warm start, the
+  /// generators and the counters are the file's; so is the buffer when it has one.
+  void apply_sections(const io::CheckpointReader& in, Staged&& staged) {
+    io::read_state(in, *this);
+    if (staged.buffer) buffer_ = std::move(*staged.buffer);
+    keep_good_state();
+  }
+
+  /// Throws CheckpointError unless the model settings stored in section `section` of
+  /// `in` equal `expected` (the first differing line is named).
+  static void require_same_model(const io::CheckpointReader& in, std::string_view section,
+                                 const ModelConfig& expected) {
+    AgentConfig stored;
+    try {
+      io::config_from_text(in.section(section), stored, "section '" + std::string(section) + "'");
+    } catch (const ConfigError& e) {
+      in.fail(e.what());
+    }
+    const std::string a = io::config_to_text(stored.model), b = io::config_to_text(expected);
+    if (a == b) return;
+    std::size_t at = 0;
+    while (at < a.size() && at < b.size() && a[at] == b[at]) ++at;
+    const std::size_t line = a.rfind('\n', at) == std::string::npos ? 0 : a.rfind('\n', at) + 1;
+    in.fail("its model settings differ from this agent's: model." + a.substr(line, a.find('\n', line) - line) +
+            " in the file, model." + b.substr(line, b.find('\n', line) - line) + " here");
+  }
+
  private:
+  Agent(const AgentConfig& config, long total_steps, ThreadPool* pool)
+      : config_(config.resolved(total_steps)),
+        own_pool_(pool == nullptr ? std::make_unique<ThreadPool>(1) : nullptr),
+        pool_(pool == nullptr ? own_pool_.get() : pool),
+        learner_(config_.model, config_.learner, config_.seed),
+        planner_(learner_.model(), config_.planner, *pool_,
+                 std::max<Index>(1, Index{config_.reanalyze_batch_size} * config_.reanalyze_horizon),
+                 config_.seed + 1),
+        buffer_(config_.buffer_capacity),
+        rng_(config_.seed + 2),
+        act_ws_(learner_.model().make_workspace(1)) {
+    keep_good_state();
+  }
+
+  template <typename Self, typename V>
+  static void visit_state_of(Self& self, V& v) {
+    self.learner_.model().visit_state(v);
+    self.learner_.visit_state(v);
+    self.planner_.visit_state(v);
+    v.tensor("agent.counters", state::span(self.counters_), Check::count, Kind::bookkeeping);
+    v.generator("agent.rng", self.rng_);
+  }
+
   // Restores the last good state when the weights are not finite; returns whether it did.
   bool restore_if_corrupt() {
     if (weights_finite()) return false;
-    model_.model_params() = good_.model;
-    model_.policy_params() = good_.policy;
-    model_.target_value_params() = good_.target;
-    model_.encoder_adam() = good_.adam[0];
-    model_.rest_adam() = good_.adam[1];
-    model_.policy_adam() = good_.adam[2];
-    model_.scale().set_value(good_.scale);
-    ++restored_;
+    good_.restore(model(), learner_);
+    ++counters_[4];
     return true;
   }
 
-  void choose(const Obs& obs, bool first_step, bool eval_mode, ActingPolicy policy) {
+  void choose(const Obs& obs, const ActOptions& options) {
     constexpr float nan = std::numeric_limits<float>::quiet_NaN();
     decision_.mean.setConstant(nan);
     decision_.std.setConstant(nan);
     decision_.value = nan;
-    switch (policy) {
+    decision_.iterations = 0;
+    switch (options.policy) {
       case ActingPolicy::planner: {
-        const auto& plan = planner_.plan(model_, obs, first_step, eval_mode);
+        const auto& plan = planner_.plan(
+            model(), obs, PlanOptions{.first_step = options.first_step, .noise = options.noise, .budget = options.budget});
         decision_.action = plan.action;
         decision_.mean = plan.mean;
         decision_.std = plan.std;
         decision_.value = plan.value;
+        decision_.iterations = plan.iterations;
         break;
       }
       case ActingPolicy::network: {
-        model_.encode(obs, act_z_, act_ws_);
-        if (eval_mode) {
-          model_.policy_mean(act_z_, act_a_, act_ws_);
+        model().encode(obs, act_z_, act_ws_);
+        if (options.noise == Noise::none) {
+          model().policy_mean(act_z_, act_a_, act_ws_);
         } else {
           rng_.fill_normal(act_eps_.data(), D.action);
-          model_.policy(act_z_, act_eps_, config_.model.log_std, act_a_, act_ws_);
+          model().policy(act_z_, act_eps_, PolicyQuery{}, act_a_, act_ws_);
         }
         decision_.action = act_a_;
         break;
@@ -232,7 +313,7 @@ class Agent {
 
   // Re-plans o_0..o_{Hr-1} of the first sequences with the current model (batch plan:
   // no warm start, exploration bounds), writes each (a*, σ₀, G*) to the record of
-  // o_{t+1}, and replaces those experts in the current batch.
+  // o_{t+1}, and replaces those experts in the current batch (docs/algorithm.md §5).
   void reanalyze() {
     const Index r = config_.reanalyze_batch_size;
     const Index hr = config_.reanalyze_horizon;
@@ -245,7 +326,7 @@ class Agent {
     reanalysis_mean_.resize(D.action, n);
     reanalysis_std_.resize(D.action, n);
     reanalysis_value_.resize(1, n);
-    planner_.plan_batch(model_, reanalysis_obs_, reanalysis_mean_, reanalysis_std_, reanalysis_value_);
+    planner_.plan_batch(model(), reanalysis_obs_, reanalysis_mean_, reanalysis_std_, reanalysis_value_);
     for (Index t = 0; t < hr; ++t) {
       for (Index s = 0; s < r; ++s) {
         const Index c = t * r + s;
@@ -260,11 +341,13 @@ class Agent {
         batch_.expert_std.col(t * b + s) = reanalysis_std_.col(c);
       }
     }
-    ++reanalyses_;
+    ++counters_[2];
   }
 
   AgentConfig config_;
-  Model model_;
+  std::unique_ptr<ThreadPool> own_pool_;  // when the caller gave none
+  ThreadPool* pool_;
+  Learner learner_;
   Planner planner_;
   Buffer buffer_;
   Rng rng_;
@@ -278,12 +361,9 @@ class Agent {
   nn::Batch<float, D.obs> reanalysis_obs_;
   nn::Batch<float, D.action> reanalysis_mean_, reanalysis_std_;
   nn::Batch<float, 1> reanalysis_value_;
-  struct GoodState {
-    nn::Arena<float> model, policy, target;
-    nn::AdamState<float> adam[3];
-    float scale = 1;
-  } good_;
-  long updates_ = 0, total_updates_ = 0, reanalyses_ = 0, skipped_ = 0, restored_ = 0;
+  state::Snapshot good_;  // the last good trainable state
+  // updates, total updates, reanalyses, skipped updates, restored weights
+  std::array<std::int64_t, 5> counters_{};
 };
 
 }  // namespace bmpc

@@ -1,40 +1,61 @@
 #pragma once
 /// \file
-/// \brief The agent's hyperparameters (spec §5, §6) around the model and planner ones.
+/// \brief The agent's configuration (docs/algorithm.md §5, §6): the model's, the
+/// learner's and the planner's, and what the agent itself decides. Each setting has one
+/// home: the discount and the policy's log-std bounds are the model's, the horizon is
+/// the planner's, the episode length is the agent's (and the trainer enforces it).
 
 #include <algorithm>
 #include <cstdint>
 #include <string>
 
 #include "bmpc/error.hpp"
+#include "bmpc/io/config_text.hpp"
 #include "bmpc/model/config.hpp"
 #include "bmpc/planning/config.hpp"
 
 namespace bmpc {
 
-/// \brief Everything an Agent needs besides its sizes. Defaults are the spec's;
-/// `resolved()` fills the values the spec derives from the episode length and run length.
+/// \brief Everything an Agent needs besides its sizes. Defaults are
+/// docs/algorithm.md's; `resolved()` fills the values derived from the episode length
+/// and the run length.
 struct AgentConfig {
-  ModelConfig model;              ///< world model and update
-  MppiConfig planner;             ///< planner (its horizon must equal model.horizon)
+  ModelConfig model;              ///< what the weights mean: discount, two-hot support, policy head
+  LearnerConfig learner;          ///< the update's hyperparameters
+  MppiConfig planner;             ///< the planner; its horizon is also the training windows' H
   int batch_size = 256;           ///< sequences per update
   int reanalyze_interval = 10;    ///< every k-th non-pretraining update reanalyses
   int reanalyze_batch_size = 20;  ///< sequences re-planned per reanalysis
-  int reanalyze_horizon = 3;      ///< steps re-planned per sequence (≤ horizon)
-  int episode_length = 500;       ///< agent steps per episode: sets γ and the seed phase
+  int reanalyze_horizon = 3;      ///< steps re-planned per sequence (≤ planner.horizon)
+  int episode_length = 500;       ///< agent steps per episode: sets γ and the seed phase; the trainer's time limit
   long seed_steps = -1;           ///< -1: max(1000, 5 · episode_length)
   long buffer_capacity = -1;      ///< records; -1: min(1e6, total steps) plus reset records
-  std::uint64_t seed = 1;         ///< model generator seed; planner seed + 1, agent seed + 2
+  std::uint64_t seed = 1;         ///< learner generator seed; planner seed + 1, agent seed + 2
 
-  /// Fills the derived defaults for a run of `total_steps`, sets γ from the episode
-  /// length in the model and planner, and validates everything.
+  /// Calls v.field(name, member, help) for every setting, nested ones as "model.…",
+  /// "learner.…" and "planner.…".
+  template <typename V>
+  void visit_fields(V&& v) {
+    io::visit_prefixed(model, v, "model.");
+    io::visit_prefixed(learner, v, "learner.");
+    io::visit_prefixed(planner, v, "planner.");
+    v.field("batch_size", batch_size, "sequences per update");
+    v.field("reanalyze_interval", reanalyze_interval, "every k-th update after pretraining reanalyses");
+    v.field("reanalyze_batch_size", reanalyze_batch_size, "sequences re-planned per reanalysis (0: none)");
+    v.field("reanalyze_horizon", reanalyze_horizon, "steps re-planned per reanalysed sequence");
+    v.field("episode_length", episode_length, "agent steps per episode (sets the discount and the seed phase)");
+    v.field("seed_steps", seed_steps, "random-action steps before the first update; -1: max(1000, 5 x episode length)");
+    v.field("buffer_capacity", buffer_capacity, "replay buffer records; -1: the run's steps (at most 1e6) plus resets");
+    v.field("seed", seed, "seed of the learner (planner: seed + 1, agent: seed + 2)");
+  }
+
+  /// Fills the derived defaults for a run of `total_steps` (γ from the episode length
+  /// unless set, the seed phase, the buffer capacity) and validates everything.
   AgentConfig resolved(long total_steps) const {
     AgentConfig c = *this;
     if (c.episode_length < 1) throw ConfigError("AgentConfig: episode_length must be at least 1");
     if (total_steps < 1) throw ConfigError("AgentConfig: total_steps must be at least 1");
-    const double discount = discount_from_episode_length(c.episode_length);
-    c.model.discount = discount;
-    c.planner.discount = discount;
+    if (c.model.discount < 0) c.model.discount = discount_from_episode_length(c.episode_length);
     if (c.seed_steps < 0) c.seed_steps = std::max<long>(1000, 5L * c.episode_length);
     if (c.buffer_capacity < 0) {
       // Each episode adds its reset record to its steps.
@@ -49,20 +70,23 @@ struct AgentConfig {
   void validate() const {
     auto fail = [](const std::string& what) { throw ConfigError("AgentConfig: " + what); };
     model.validate();
+    learner.validate();
     planner.validate();
-    if (planner.horizon != model.horizon) fail("planner.horizon must equal model.horizon");
     if (batch_size < 1) fail("batch_size must be at least 1");
     if (reanalyze_interval < 1) fail("reanalyze_interval must be at least 1");
     if (reanalyze_batch_size < 0 || reanalyze_batch_size > batch_size) {
       fail("reanalyze_batch_size must be in [0, batch_size]");
     }
-    if (reanalyze_horizon < 1 || reanalyze_horizon > model.horizon) {
-      fail("reanalyze_horizon must be in [1, horizon]");
+    if (reanalyze_horizon < 1 || reanalyze_horizon > planner.horizon) {
+      fail("reanalyze_horizon must be in [1, planner.horizon]");
     }
     if (episode_length < 1) fail("episode_length must be at least 1");
     if (seed_steps < 0) fail("seed_steps must be >= 0 (call resolved() to derive it)");
-    if (buffer_capacity < model.horizon + 1) fail("buffer_capacity must hold at least one window");
+    if (buffer_capacity < planner.horizon + 1) fail("buffer_capacity must hold at least one window");
   }
+
+  /// Equal when every setting is.
+  friend bool operator==(const AgentConfig&, const AgentConfig&) = default;
 };
 
 }  // namespace bmpc

@@ -1,8 +1,9 @@
 #pragma once
 /// \file
-/// \brief The online training loop (spec §6), generic over the environment: seed phase,
-/// pretraining, one update per step, periodic evaluation of the MPC and the network
-/// policy, metrics in CSV, a progress line, checkpoints and resume.
+/// \brief The online training loop (docs/algorithm.md §6), generic over the environment:
+/// seed phase, pretraining, one update per step, the episode length as a time limit,
+/// periodic evaluation of the MPC and the network policy, metrics in CSV, a progress
+/// line, checkpoints (with an exported policy beside each) and resume.
 
 #include <charconv>
 #include <chrono>
@@ -17,11 +18,47 @@
 
 #include "bmpc/agent/agent.hpp"
 #include "bmpc/agent/checkpoint.hpp"
+#include "bmpc/deploy/model_file.hpp"
 #include "bmpc/env/environment.hpp"
 #include "bmpc/error.hpp"
+#include "bmpc/io/checkpoint.hpp"
+#include "bmpc/io/config_text.hpp"
 #include "bmpc/io/file.hpp"
+#include "bmpc/io/state.hpp"
 
 namespace bmpc {
+
+/// Where a training run stands (kept in checkpoints so that a run can resume).
+struct RunState {
+  std::int64_t step = 0;              ///< environment steps done
+  std::int64_t episode = 0;           ///< training episodes done
+  std::int64_t evaluations = 0;       ///< evaluations done
+  std::int64_t next_eval = 0;         ///< step of the next evaluation
+  std::int64_t dropped_episodes = 0;  ///< episodes dropped for a non-finite observation or reward
+  std::int64_t dropped_in_a_row = 0;  ///< of those, the latest ones in a row
+
+  /// The trainer's state entries (docs/design.md, "State").
+  template <typename V>
+  void visit_state(V&& v) {
+    visit_state_of(*this, v);
+  }
+  /// The trainer's state entries, read only.
+  template <typename V>
+  void visit_state(V&& v) const {
+    visit_state_of(*this, v);
+  }
+
+ private:
+  template <typename Self, typename V>
+  static void visit_state_of(Self& s, V& v) {
+    v.tensor("trainer.step", state::one(s.step), Check::count, Kind::bookkeeping);
+    v.tensor("trainer.episode", state::one(s.episode), Check::count, Kind::bookkeeping);
+    v.tensor("trainer.evaluations", state::one(s.evaluations), Check::count, Kind::bookkeeping);
+    v.tensor("trainer.next_eval", state::one(s.next_eval), Check::count, Kind::bookkeeping);
+    v.tensor("trainer.dropped_episodes", state::one(s.dropped_episodes), Check::count, Kind::bookkeeping);
+    v.tensor("trainer.dropped_in_a_row", state::one(s.dropped_in_a_row), Check::count, Kind::bookkeeping);
+  }
+};
 
 /// \brief Settings of the training loop: run length, evaluation, checkpoints, progress.
 struct TrainerConfig {
@@ -29,9 +66,11 @@ struct TrainerConfig {
   long eval_every = 50'000;      ///< steps between evaluations (also at step 0)
   int eval_episodes = 10;        ///< episodes per evaluation; 0: no evaluation
   bool eval_network_policy = true;  ///< also evaluate the network policy alone
-  std::filesystem::path output_dir;  ///< metrics.csv and checkpoint.bin; empty: none
+  std::string task;              ///< the task's name, recorded in checkpoints (may be empty)
+  std::filesystem::path output_dir;  ///< metrics.csv, checkpoint.bin and policy.bin; empty: none
   long checkpoint_every = 0;     ///< steps between checkpoints (at episode ends); 0: at the end only
   bool checkpoint_buffer = true; ///< include the replay buffer (needed to resume)
+  bool export_policy = true;     ///< write policy.bin (export_policy) beside every checkpoint
   long stop_at = -1;             ///< stop at the first episode end at or after this step
   std::uint64_t env_seed = 0;    ///< training episode e resets with env_seed + e
   std::FILE* progress = stdout;  ///< nullptr: quiet
@@ -43,6 +82,22 @@ struct TrainerConfig {
   /// A non-finite observation or reward drops its episode (not stored, not averaged)
   /// and is counted; this many dropped episodes in a row stop the run with NumericError.
   int max_dropped_in_a_row = 3;
+
+  /// Calls v.field(name, member, help) for the settings a checkpoint records (not the
+  /// output folder and the progress display, which belong to one process).
+  template <typename V>
+  void visit_fields(V&& v) {
+    v.field("task", task, "the task's name");
+    v.field("total_steps", total_steps, "environment (agent) steps of the run");
+    v.field("eval_every", eval_every, "steps between evaluations");
+    v.field("eval_episodes", eval_episodes, "episodes per evaluation and policy (0: none)");
+    v.field("eval_network_policy", eval_network_policy, "also evaluate the network policy alone");
+    v.field("checkpoint_every", checkpoint_every, "steps between checkpoints (0: at the end only)");
+    v.field("checkpoint_buffer", checkpoint_buffer, "include the replay buffer in checkpoints");
+    v.field("export_policy", export_policy, "write policy.bin beside every checkpoint");
+    v.field("env_seed", env_seed, "training episode e resets the environment with env_seed + e");
+    v.field("max_dropped_in_a_row", max_dropped_in_a_row, "non-finite episodes in a row that stop the run");
+  }
 
   /// Throws ConfigError naming the first out-of-range value.
   void validate() const {
@@ -106,6 +161,56 @@ inline std::string metrics_rows_up_to(std::string_view text, const RunState& at,
   return std::string(text.substr(0, keep));
 }
 
+/// \brief Writes a training checkpoint atomically and durably: the agent's sections
+/// (with the replay buffer when `config.checkpoint_buffer`), the trainer's settings
+/// ("config.trainer") and its position `at`. Throws NumericError when the weights are
+/// not finite, leaving the file as it was.
+template <Dims D>
+void save_training_checkpoint(const Agent<D>& agent, const TrainerConfig& config, const RunState& at,
+                              const std::filesystem::path& path) {
+  if (!agent.weights_finite()) {
+    throw NumericError("save_checkpoint: the weights are not finite; " + path.string() + " is left as it was");
+  }
+  io::CheckpointWriter out(io::FileHeader::of(io::FileKind::checkpoint, D, sizeof(float)));
+  agent.write_sections(out, config.checkpoint_buffer);
+  out.add_text("config.trainer", io::config_to_text(config));
+  io::write_state(out, at);
+  out.save(path);
+}
+
+/// \brief Loads a training checkpoint into `agent` and returns the trainer's position:
+/// the agent's sections and the position are validated first, then applied (a file
+/// that fails validation changes nothing and throws CheckpointError naming the file
+/// and the reason).
+template <Dims D>
+RunState load_training_checkpoint(Agent<D>& agent, const io::CheckpointReader& in) {
+  in.require_kind(io::FileKind::checkpoint);
+  auto staged = agent.check_sections(in);
+  RunState at;
+  io::check_state(in, at);
+  agent.apply_sections(in, std::move(staged));
+  io::read_state(in, at);
+  return at;
+}
+
+/// Loads the training checkpoint at `path` (see the overload above).
+template <Dims D>
+RunState load_training_checkpoint(Agent<D>& agent, const std::filesystem::path& path) {
+  return load_training_checkpoint(agent, io::CheckpointReader(path));
+}
+
+/// The settings a training checkpoint records ("config.trainer"); throws CheckpointError
+/// when they are missing or malformed.
+inline TrainerConfig read_trainer_config(const io::CheckpointReader& in) {
+  TrainerConfig config;
+  try {
+    io::config_from_text(in.section("config.trainer"), config, "section 'config.trainer'");
+  } catch (const ConfigError& e) {
+    in.fail(e.what());
+  }
+  return config;
+}
+
 /// Mean and standard deviation of evaluation returns.
 struct EvalResult {
   double mean = 0;   ///< mean return
@@ -113,13 +218,20 @@ struct EvalResult {
   int episodes = 0;  ///< episodes evaluated (0: no evaluation yet)
 };
 
-/// \brief Trains an Agent online on an environment.
-/// \tparam Env the environment type of the agent
+/// \brief Trains an Agent online on an environment. Class template argument deduction
+/// takes both parameters from the constructor's: `bmpc::Trainer trainer(agent, env, env, run);`.
+/// \tparam Env the environment type (see docs/environment.md)
 /// \tparam D   the agent's sizes
 template <typename Env, Dims D>
 class Trainer {
+  static_assert(check_environment<Env>());
+  static_assert(!HasObservationSize<Env> || Env::obs_dim == D.obs,
+                "bmpc::Trainer: the environment's obs_dim differs from the agent's Dims::obs");
+  static_assert(!HasActionSize<Env> || Env::action_dim == D.action,
+                "bmpc::Trainer: the environment's action_dim differs from the agent's Dims::action");
+
  public:
-  using AgentType = Agent<Env, D>;  ///< the agent trained
+  using AgentType = Agent<D>;  ///< the agent trained
 
   /// `train_env` and `eval_env` may be the same object.
   Trainer(AgentType& agent, Env& train_env, Env& eval_env, const TrainerConfig& config)
@@ -137,10 +249,35 @@ class Trainer {
   std::filesystem::path checkpoint_path() const { return config_.output_dir / "checkpoint.bin"; }
   /// output_dir / "metrics.csv".
   std::filesystem::path metrics_path() const { return config_.output_dir / "metrics.csv"; }
+  /// output_dir / "policy.bin": the exported model beside the checkpoint.
+  std::filesystem::path policy_path() const { return config_.output_dir / "policy.bin"; }
+  /// output_dir / "config.toml": the run's effective configuration, written when it starts.
+  std::filesystem::path config_path() const { return config_.output_dir / "config.toml"; }
 
-  /// Continues from a checkpoint written by an earlier run.
+  /// The run's effective configuration as TOML: the agent's under [agent], the
+  /// trainer's under [trainer] (the output folder and display settings excluded).
+  std::string config_text() const {
+    return "# The effective configuration of this run.\n[agent]\n" + io::config_to_text(agent_.config()) +
+           "\n[trainer]\n" + io::config_to_text(config_);
+  }
+
+  /// Continues from a checkpoint written by an earlier run: the agent's sections and
+  /// this trainer's position are validated first, then applied (a file that fails
+  /// validation changes nothing and throws CheckpointError).
   void resume(const std::filesystem::path& checkpoint) {
-    state_ = load_checkpoint(agent_, checkpoint);
+    state_ = load_training_checkpoint(agent_, checkpoint);
+    last_checkpoint_ = state_.step;
+  }
+
+  /// Writes the checkpoint (the agent's sections, this trainer's settings and position)
+  /// and, with export_policy, the exported model; both atomically and durably.
+  void save() {
+    if (!agent_.weights_finite()) {
+      throw NumericError("Trainer: the weights are not finite; " + checkpoint_path().string() + " is left as it was");
+    }
+    make_output_dir();
+    save_training_checkpoint(agent_, config_, state_, checkpoint_path());
+    if (config_.export_policy) export_policy(agent_.model(), agent_.config(), policy_path());
     last_checkpoint_ = state_.step;
   }
 
@@ -177,8 +314,9 @@ class Trainer {
       auto obs = eval_env_.reset(seed);
       const char* bad = obs.allFinite() ? nullptr : "observation (at reset)";
       double total = 0;
+      long steps = 0;
       for (bool first = true; bad == nullptr; first = false) {
-        const auto* d = decide(obs, first, true, policy);
+        const auto* d = decide(obs, {.policy = policy, .first_step = first, .noise = Noise::none});
         if (d == nullptr) {
           bad = "action (for a finite observation)";
           break;
@@ -187,7 +325,7 @@ class Trainer {
         if ((bad = non_finite(res)) != nullptr) break;
         total += res.reward;
         obs = res.observation;
-        if (res.terminated || res.truncated) break;
+        if (res.terminated || res.truncated || ++steps >= agent_.config().episode_length) break;
       }
       if (bad != nullptr) {
         drop_episode(bad, state_.step, false);
@@ -230,10 +368,9 @@ class Trainer {
 
   // The agent's decision, or nullptr when it has no finite action for a finite
   // observation (even after restoring its last good weights).
-  const typename AgentType::Decision* decide(const typename AgentType::Obs& obs, bool first, bool eval_mode,
-                                             ActingPolicy policy) {
+  const typename AgentType::Decision* decide(const typename AgentType::Obs& obs, const ActOptions& options) {
     try {
-      return &agent_.act(obs, first, eval_mode, policy);
+      return &agent_.act(obs, options);
     } catch (const NumericError&) {
       return nullptr;
     }
@@ -263,10 +400,12 @@ class Trainer {
     EpisodeStats stats;
     double total = 0;
     bool first = true;
-    for (;;) {
+    // The episode length is the time limit: an environment that never ends an episode
+    // cannot hang training.
+    for (long steps = 1;; ++steps) {
       const bool random = state_.step <= seed_steps;
       const auto t0 = Clock::now();
-      const auto* d = decide(obs, first, false, random ? ActingPolicy::random : ActingPolicy::planner);
+      const auto* d = decide(obs, {.policy = random ? ActingPolicy::random : ActingPolicy::planner, .first_step = first});
       if (d == nullptr) return drop_episode("action (for a finite observation)", state_.step, true);
       if (!random) {
         stats.plan_seconds += std::chrono::duration<double>(Clock::now() - t0).count();
@@ -283,9 +422,9 @@ class Trainer {
           throw Error("Trainer: the seed phase (" + std::to_string(seed_steps) +
                       " steps) ended before the first episode finished; raise seed_steps");
         }
-        for (long i = 0; i < seed_steps; ++i) accumulate(stats, agent_.update(true));
+        for (long i = 0; i < seed_steps; ++i) accumulate(stats, agent_.update(UpdatePhase::pretraining));
       } else if (state_.step > seed_steps) {
-        accumulate(stats, agent_.update(false));
+        accumulate(stats, agent_.update(UpdatePhase::training));
       }
       ++state_.step;
       if (bad != nullptr) return drop_episode(bad, state_.step - 1, true);
@@ -293,7 +432,7 @@ class Trainer {
       obs = res.observation;
       first = false;
       print_progress(false);
-      if (res.terminated || res.truncated) break;
+      if (res.terminated || res.truncated || steps >= agent_.config().episode_length) break;
     }
     agent_.add_episode(episode_);
     state_.dropped_in_a_row = 0;
@@ -330,12 +469,6 @@ class Trainer {
     state_.next_eval = (state_.step / config_.eval_every + 1) * config_.eval_every;
   }
 
-  void save() {
-    make_output_dir();
-    save_checkpoint(agent_, checkpoint_path(), state_, config_.checkpoint_buffer);
-    last_checkpoint_ = state_.step;
-  }
-
   void make_output_dir() const {
     std::error_code ec;
     std::filesystem::create_directories(config_.output_dir, ec);
@@ -347,6 +480,7 @@ class Trainer {
   void open_metrics() {
     if (config_.output_dir.empty() || metrics_.is_open()) return;
     make_output_dir();
+    io::write_file_atomically(config_path(), "Trainer", config_text());
     const auto path = metrics_path();
     bool fresh = state_.step == 0 || !std::filesystem::exists(path);
     if (!fresh) {
@@ -358,7 +492,7 @@ class Trainer {
       const std::string kept = metrics_rows_up_to(text, state_, path.string());
       fresh = kept.empty();
       if (!fresh && kept.size() != text.size()) {
-        io::write_file_atomically(path, "Trainer", [&](std::ostream& out) { out << kept; });
+        io::write_file_atomically(path, "Trainer", kept);
       }
     }
     metrics_.open(path, fresh ? std::ios::trunc : std::ios::app);
@@ -390,7 +524,7 @@ class Trainer {
   void write_dropped_row() {
     if (!metrics_.is_open()) return;
     metrics_ << "dropped," << state_.step << ',' << state_.episode << ",,,,,,,,,,,,,"
-             << agent_.model().scale().value() << ",,," << counters_and_timing("") << '\n';
+             << agent_.learner().scale().value() << ",,," << counters_and_timing("") << '\n';
     flush_metrics();
   }
 
@@ -407,7 +541,7 @@ class Trainer {
              << avg(s.consistency, s.updates) << ',' << avg(s.reward, s.updates) << ','
              << avg(s.value, s.updates) << ',' << avg(s.model, s.updates) << ','
              << avg(s.model_norm, s.updates) << ',' << avg(s.policy, s.policy_updates) << ','
-             << avg(s.policy_norm, s.policy_updates) << ',' << agent_.model().scale().value() << ','
+             << avg(s.policy_norm, s.policy_updates) << ',' << agent_.learner().scale().value() << ','
              << avg(s.policy_std, s.policy_updates) << ',' << avg(s.kl, s.policy_updates) << ','
              << counters_and_timing(avg(1000.0 * s.plan_seconds, s.plans)) << '\n';
     flush_metrics();
@@ -423,7 +557,7 @@ class Trainer {
     metrics_ << "eval," << state_.step << ',' << state_.episode << ",," << mean_std(last_mpc_eval_) << ',';
     if (config_.eval_network_policy) metrics_ << mean_std(last_policy_eval_);
     else metrics_ << ',';
-    metrics_ << ",,,,,,,," << agent_.model().scale().value() << ",,," << counters_and_timing("") << '\n';
+    metrics_ << ",,,,,,,," << agent_.learner().scale().value() << ",,," << counters_and_timing("") << '\n';
     flush_metrics();
   }
 

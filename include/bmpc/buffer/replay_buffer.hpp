@@ -1,19 +1,24 @@
 #pragma once
 /// \file
-/// \brief The replay buffer (spec §5, §6): whole episodes in a preallocated ring of
-/// records, episode-aware sampling of H + 1-step windows, and write-back of
-/// reanalysed expert distributions by record index.
+/// \brief The replay buffer (docs/algorithm.md §5, §6.3): whole episodes in a
+/// preallocated ring of records, episode-aware sampling of H + 1-step windows,
+/// write-back of reanalysed expert distributions by record index, and the buffer's
+/// own checkpoint sections.
 
 #include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <deque>
 #include <limits>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "bmpc/error.hpp"
 #include "bmpc/math/random.hpp"
-#include "bmpc/model/world_model.hpp"
+#include "bmpc/io/checkpoint.hpp"
+#include "bmpc/model/training_batch.hpp"
 #include "bmpc/nn/tensor.hpp"
 
 namespace bmpc {
@@ -227,15 +232,88 @@ class ReplayBuffer {
   /// Expert value G* at ring position `r` (NaN when missing).
   float expert_value(Index r) const { return value_(0, r); }
 
-  /// Visits the storage for serialisation: f(name, float* data, count).
+  /// Visits the storage for serialisation: f(name, data, count, rows), data const for a
+  /// const buffer.
   template <typename F>
   void for_each_block(F&& f) {
-    f("obs", obs_.data(), obs_.size());
-    f("action", action_.data(), action_.size());
-    f("expert_mean", mean_.data(), mean_.size());
-    f("expert_std", std_.data(), std_.size());
-    f("reward", reward_.data(), reward_.size());
-    f("expert_value", value_.data(), value_.size());
+    blocks_of(*this, f);
+  }
+  /// Visits the storage, read only.
+  template <typename F>
+  void for_each_block(F&& f) const {
+    blocks_of(*this, f);
+  }
+
+  /// Writes the buffer's checkpoint sections: "buffer.<block>" for the records and
+  /// "buffer.state" for the ring's bookkeeping.
+  void write_sections(io::CheckpointWriter& out) const {
+    for_each_block([&](const char* name, const float* data, Index n, int) {
+      out.add_values(std::string("buffer.") + name, data, static_cast<std::size_t>(n));
+    });
+    std::vector<std::int64_t> book{capacity_, head_, used_, static_cast<std::int64_t>(next_id_)};
+    for (const Span& e : episodes_) {
+      book.push_back(e.start);
+      book.push_back(e.length);
+      book.push_back(static_cast<std::int64_t>(e.id));
+    }
+    out.add_values("buffer.state", book.data(), book.size());
+  }
+
+  /// \brief Reads and validates the sections write_sections() wrote, into a new buffer of
+  /// `capacity` records: a stored ring of another capacity (a run of another length) is
+  /// refilled oldest episode first, evicting as usual. Returns nothing when the file has
+  /// no buffer; throws CheckpointError when its buffer is inconsistent or holds an
+  /// episode longer than `capacity`.
+  static std::optional<ReplayBuffer> read_sections(const io::CheckpointReader& in, Index capacity) {
+    if (!in.has("buffer.state")) return std::nullopt;
+    const std::size_t book_size = in.size_of("buffer.state") / sizeof(std::int64_t);
+    if (in.size_of("buffer.state") % sizeof(std::int64_t) != 0 || book_size < 4 || (book_size - 4) % 3 != 0) {
+      in.fail("malformed section 'buffer.state'");
+    }
+    std::vector<std::int64_t> book(book_size);
+    in.read_values("buffer.state", book.data(), book_size);
+    // The stored capacity must match every record section before the ring is allocated
+    // (the reward section bounds it by the file's size).
+    const std::int64_t stored_capacity = book[0];
+    const std::size_t records = in.size_of("buffer.reward") / sizeof(float);
+    if (stored_capacity < 2 || static_cast<std::size_t>(stored_capacity) != records) {
+      in.fail("its replay buffer capacity is invalid");
+    }
+    const std::pair<const char*, std::size_t> rows[] = {{"obs", ObsDim},         {"action", ActionDim},
+                                                        {"expert_mean", ActionDim}, {"expert_std", ActionDim},
+                                                        {"reward", 1},           {"expert_value", 1}};
+    for (const auto& [name, n] : rows) {
+      if (in.size_of(std::string("buffer.") + name) != records * n * sizeof(float)) {
+        in.fail(std::string("section 'buffer.") + name + "' does not hold the replay buffer's capacity");
+      }
+    }
+    State state;
+    state.head = book[1];
+    state.used = book[2];
+    state.next_id = static_cast<std::uint64_t>(book[3]);
+    for (std::size_t i = 4; i < book_size; i += 3) {
+      state.episodes.push_back({book[i], book[i + 1], static_cast<std::uint64_t>(book[i + 2])});
+    }
+    if (const char* why = invalid_state(state, stored_capacity)) {
+      in.fail(std::string("the replay buffer's episode table is inconsistent: ") + why);
+    }
+    ReplayBuffer stored(stored_capacity);
+    stored.for_each_block([&](const char* name, float* data, Index n, int) {
+      const auto bytes = in.section(std::string("buffer.") + name, static_cast<std::size_t>(n) * sizeof(float));
+      std::memcpy(data, bytes.data(), bytes.size());
+    });
+    stored.set_state(state);
+    if (const char* why = stored.invalid_records()) in.fail(std::string("its replay buffer is unusable: ") + why);
+    if (stored.capacity() == capacity) return stored;
+    ReplayBuffer resized(capacity);
+    for (const auto& span : stored.episodes()) {
+      if (span.length > capacity) {
+        in.fail("a stored episode of " + std::to_string(span.length) + " records does not fit this agent's buffer of " +
+                std::to_string(capacity));
+      }
+      resized.add(stored.episode(span));
+    }
+    return resized;
   }
   /// The ring's bookkeeping, for checkpoints.
   struct State {
@@ -301,6 +379,16 @@ class ReplayBuffer {
   }
 
  private:
+  template <typename Self, typename F>
+  static void blocks_of(Self& self, F& f) {
+    f("obs", self.obs_.data(), self.obs_.size(), ObsDim);
+    f("action", self.action_.data(), self.action_.size(), ActionDim);
+    f("expert_mean", self.mean_.data(), self.mean_.size(), ActionDim);
+    f("expert_std", self.std_.data(), self.std_.size(), ActionDim);
+    f("reward", self.reward_.data(), self.reward_.size(), 1);
+    f("expert_value", self.value_.data(), self.value_.size(), 1);
+  }
+
   Index capacity_;
   Index head_ = 0;  // next ring position to write
   Index used_ = 0;  // records held by stored episodes

@@ -1,6 +1,6 @@
 #pragma once
 /// \file
-/// \brief The BMPC policy's Gaussian maths (spec §1 and §4): the log-std squashing,
+/// \brief The policy's Gaussian maths (docs/algorithm.md §1.3 and §4): the log-std squashing,
 /// the sample log-probability, the scaled entropy, and KL(policy ‖ expert), each with
 /// the derivatives the policy loss needs.
 
@@ -39,6 +39,9 @@ struct LogStdBounds {
     const S t = std::tanh(s_raw);
     return S(0.5) * static_cast<S>(hi - lo) * (S(1) - t * t);
   }
+
+  /// Equal when both bounds are.
+  friend bool operator==(const LogStdBounds&, const LogStdBounds&) = default;
 };
 
 /// One dimension's KL( N(μp, σp²) ‖ N(μq, σq²) ) = ½ (r + t - 1 - log r),

@@ -1,6 +1,6 @@
 #pragma once
 /// \file
-/// \brief The running percentile scale of the policy loss (spec §4):
+/// \brief The running percentile scale of the policy loss (docs/algorithm.md §4):
 /// S ← S + τ (max(P95 - P5, 1) - S).
 
 #include <algorithm>
@@ -66,6 +66,10 @@ class RunningScale {
   S value() const noexcept { return value_; }
   /// Sets the scale, e.g. when loading a checkpoint.
   void set_value(S v) noexcept { value_ = v; }
+  /// The stored scale itself, for state visitors (bmpc/io/state.hpp).
+  S& storage() noexcept { return value_; }
+  /// The stored scale itself, for state visitors.
+  const S& storage() const noexcept { return value_; }
   /// The options given at construction.
   const Options& options() const noexcept { return options_; }
 

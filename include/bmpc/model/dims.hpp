@@ -2,11 +2,13 @@
 /// \file
 /// \brief `Dims`: the compile-time sizes of one agent, and the TD-MPC2 presets.
 
+#include <array>
+
 namespace bmpc {
 
 /// \brief Every compile-time size of an agent, as one structural value usable as a
 /// template argument: `WorldModel<Dims{.obs = 24, .action = 6, .latent = 128}>`.
-/// Defaults are the spec's (§1): enc 256, mlp 512, latent 512, 2 encoder layers,
+/// Defaults are docs/algorithm.md's (§1.2): enc 256, mlp 512, latent 512, 2 encoder layers,
 /// 2 value nets, 101 bins, SimNorm groups of 8.
 struct Dims {
   int obs = 0;             ///< observation size
@@ -21,6 +23,19 @@ struct Dims {
 
   /// Hidden encoder layers, max(num_enc_layers - 1, 1).
   constexpr int encoder_hidden_layers() const { return num_enc_layers > 1 ? num_enc_layers - 1 : 1; }
+
+  /// Number of fields, as stored in file headers.
+  static constexpr int field_count = 9;
+  /// The fields' names in declaration order.
+  static constexpr std::array<const char*, field_count> field_names{
+      "obs", "action", "latent", "mlp", "enc", "num_enc_layers", "num_q", "num_bins", "simnorm_group"};
+  /// The fields' values in declaration order.
+  constexpr std::array<int, field_count> fields() const {
+    return {obs, action, latent, mlp, enc, num_enc_layers, num_q, num_bins, simnorm_group};
+  }
+
+  /// Equal when every field is.
+  friend constexpr bool operator==(const Dims&, const Dims&) = default;
 };
 
 /// Checks a Dims at compile time, one sentence per rule.

@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <cmath>
+#include <cstdint>
 #include <initializer_list>
 
 #include "bmpc/detail/macros.hpp"
@@ -22,7 +23,7 @@ template <typename S>
 using ConstArenaRef = Eigen::Ref<const Arena<S>>;
 
 /// \brief Adam hyperparameters (Kingma and Ba, 2015), PyTorch's update form, no weight
-/// decay. Spec §3: lr 3e-4, β = (0.9, 0.999), eps 1e-8 (1e-5 for the policy).
+/// decay. docs/algorithm.md §3.3: lr 3e-4, β = (0.9, 0.999), eps 1e-8 (1e-5 for the policy).
 struct AdamConfig {
   double lr = 3e-4;      ///< learning rate
   double beta1 = 0.9;    ///< β₁, decay of the first moment
@@ -45,7 +46,7 @@ template <typename S>
 struct AdamState {
   Arena<S> exp_avg;     ///< first moment m
   Arena<S> exp_avg_sq;  ///< second moment v
-  long step = 0;        ///< steps taken, t
+  std::int64_t step = 0;  ///< steps taken, t
 
   /// Zero moments for `size` parameters, step 0.
   explicit AdamState(Index size = 0)
@@ -101,7 +102,7 @@ S clip_coefficient(S norm, S max_norm, S eps = S(1e-6)) noexcept {
   return coef < S(1) ? coef : S(1);
 }
 
-/// Global-norm clipping (spec §3): scales every gradient by
+/// Global-norm clipping (docs/algorithm.md §3.3): scales every gradient by
 /// min(1, max_norm / (‖g‖ + eps)), ‖g‖ the L2 norm over all of them. Returns ‖g‖
 /// before clipping.
 template <typename S>
@@ -117,7 +118,7 @@ S clip_grad_norm(std::initializer_list<ArenaRef<S>> grads, S max_norm,
   return norm;
 }
 
-/// Polyak averaging of a target copy, θ̄ ← θ̄ + τ (θ - θ̄) (spec §1, τ = 0.01).
+/// Polyak averaging of a target copy, θ̄ ← θ̄ + τ (θ - θ̄) (docs/algorithm.md §1.4, τ = 0.01).
 template <typename S>
 void polyak_update(ArenaRef<S> target, ConstArenaRef<S> source, S tau) noexcept {
   BMPC_ASSERT(target.size() == source.size(), "polyak_update: sizes differ");

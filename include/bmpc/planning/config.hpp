@@ -1,18 +1,21 @@
 #pragma once
 /// \file
-/// \brief MPPI hyperparameters (spec §2). Defaults are the spec's.
+/// \brief MPPI hyperparameters (docs/algorithm.md §2) and the options of one plan.
+/// Defaults are docs/algorithm.md's.
 
+#include <chrono>
 #include <cmath>
 #include <string>
 
 #include "bmpc/error.hpp"
-#include "bmpc/math/gaussian.hpp"
 
 namespace bmpc {
 
-/// \brief Hyperparameters of MPPI planning with a policy prior.
+/// \brief Hyperparameters of MPPI planning with a policy prior. The discount comes from
+/// the model (its value's γ), the policy's log-std bounds from the model's policy head,
+/// and the threads from the ThreadPool the planner is given.
 struct MppiConfig {
-  int horizon = 3;           ///< H: planned steps
+  int horizon = 3;           ///< H: planned steps (the agent's training windows are H + 1 long)
   int iterations = 6;        ///< MPPI iterations (+2 when action_dim >= 20)
   int num_samples = 512;     ///< candidate sequences per observation, policy ones included
   int num_pi_trajs = 24;     ///< of which sampled from the policy prior
@@ -20,14 +23,24 @@ struct MppiConfig {
   double temperature = 0.5;  ///< w = exp(temperature · (G - max G))
   double min_std = 0.05;     ///< least σ of the sampling distribution
   double max_std = 2.0;      ///< largest σ, and the σ every plan starts from
-  double discount = 0.99;    ///< γ of the value estimate
-  int threads = 1;           ///< worker threads over samples (1: plan on the caller's thread)
-  int chunk_columns = 256;   ///< samples per model call: keeps activations in cache
-  LogStdBounds log_std{-3.0, 1.0};          ///< policy prior of acting plans
-  LogStdBounds explore_log_std{-2.0, 1.0};  ///< policy prior of batch (reanalysis) plans
+  int chunk_columns = 256;   ///< samples per model call: keeps activations in cache (speed only)
 
-  /// Iterations for an action size: +2 when action_dim >= 20 (spec §2).
+  /// Iterations for an action size: +2 when action_dim >= 20 (docs/algorithm.md §2).
   int iterations_for(int action_dim) const { return iterations + (action_dim >= 20 ? 2 : 0); }
+
+  /// Calls v.field(name, member, help) for every setting.
+  template <typename V>
+  void visit_fields(V&& v) {
+    v.field("horizon", horizon, "planned steps H (also the length of the training windows, H + 1)");
+    v.field("iterations", iterations, "MPPI iterations (+2 when the action has 20 or more dimensions)");
+    v.field("num_samples", num_samples, "candidate action sequences per plan, policy ones included");
+    v.field("num_pi_trajs", num_pi_trajs, "candidates sampled from the policy prior");
+    v.field("num_elites", num_elites, "best candidates that refit the sampling distribution");
+    v.field("temperature", temperature, "elite weights exp(temperature * (G - max G))");
+    v.field("min_std", min_std, "least standard deviation of the sampling distribution");
+    v.field("max_std", max_std, "largest (and initial) standard deviation of the sampling distribution");
+    v.field("chunk_columns", chunk_columns, "candidates per model call (speed only)");
+  }
 
   /// Throws ConfigError naming the first invalid hyperparameter.
   void validate() const {
@@ -48,12 +61,26 @@ struct MppiConfig {
     if (!(temperature > 0.0) || !std::isfinite(temperature)) fail("temperature must be finite and > 0");
     if (!(min_std > 0.0)) fail("min_std must be > 0");
     if (!(min_std <= max_std) || !std::isfinite(max_std)) fail("min_std must not exceed max_std");
-    if (!(discount > 0.0 && discount <= 1.0)) fail("discount must be in (0, 1]");
-    if (threads < 1) fail("threads must be at least 1");
     if (chunk_columns < 1) fail("chunk_columns must be at least 1");
-    log_std.validate();
-    explore_log_std.validate();
   }
+
+  /// Equal when every setting is.
+  friend bool operator==(const MppiConfig&, const MppiConfig&) = default;
+};
+
+/// Whether an acting plan adds exploration noise to its action.
+enum class Noise {
+  explore,  ///< a = clamp(a* + σ₀ ε, -1, 1): collecting data
+  none,     ///< a = a*: evaluation and deployment
+};
+
+/// \brief Options of one acting plan.
+struct PlanOptions {
+  bool first_step = false;       ///< the episode's first step: no warm start from the previous plan
+  Noise noise = Noise::explore;  ///< exploration noise on the returned action
+  /// Stop the iterations when the next one would end later than this after the plan
+  /// started (at least one always runs); zero: no limit.
+  std::chrono::nanoseconds budget{0};
 };
 
 }  // namespace bmpc

@@ -1,5 +1,5 @@
-// An agent whose Dims do not match its environment's sizes must be rejected.
-#include "bmpc/agent/agent.hpp"
+// A trainer whose environment's sizes differ from the agent's Dims must be rejected.
+#include "bmpc/agent/trainer.hpp"
 #include "bmpc/env/point_mass.hpp"
 
 #ifdef BMPC_COMPILE_FAIL
@@ -8,4 +8,4 @@ constexpr bmpc::Dims kDims{.obs = 5, .action = 2, .latent = 16, .mlp = 8, .enc =
 constexpr bmpc::Dims kDims{.obs = 4, .action = 2, .latent = 16, .mlp = 8, .enc = 8};
 #endif
 
-int main() { return sizeof(bmpc::Agent<bmpc::PointMass, kDims>) > 0 ? 0 : 1; }
+int main() { return sizeof(bmpc::Trainer<bmpc::PointMass, kDims>) > 0 ? 0 : 1; }

@@ -1,5 +1,5 @@
-// The world model's complete losses against finite differences (double, every
-// parameter group, dropout off), learning on fixed synthetic data, and validation.
+// The learner's complete losses against finite differences (double, every parameter
+// group, dropout off), learning on fixed synthetic data, initialisation, and validation.
 
 #include <catch2/catch.hpp>
 
@@ -13,7 +13,15 @@ using nn::Index;
 namespace {
 
 constexpr Dims kTiny{.obs = 5, .action = 2, .latent = 16, .mlp = 12, .enc = 10};
-using Tiny = WorldModel<kTiny, double>;
+using Tiny = Learner<kTiny, double>;
+using TinyModel = Model<kTiny, double>;
+
+// The model settings of the tests: γ = 0.99, otherwise the defaults.
+ModelConfig model_config() {
+  ModelConfig config;
+  config.discount = 0.99;
+  return config;
+}
 
 template <Dims D, typename S>
 TrainingBatch<D, S> random_batch(int horizon, Index size, Rng& rng) {
@@ -44,14 +52,14 @@ struct Group {
 }  // namespace
 
 TEST_CASE("the complete model loss matches finite differences", "[model][gradient]") {
-  ModelConfig config;
+  LearnerConfig config;
   config.value_dropout = 0.0;
-  Tiny model(config, 3);
+  Tiny model(model_config(), config, 3);
   Rng rng(17);
-  perturb(model.model_params(), rng, 0.3);
-  perturb(model.policy_params(), rng, 0.3);
-  model.target_value_params() = model.model_params().segment(Tiny::value_offset,
-                                                             model.target_value_params().size());
+  perturb(model.model().model_params(), rng, 0.3);
+  perturb(model.model().policy_params(), rng, 0.3);
+  model.target_value_params() = model.model().model_params().segment(TinyModel::value_offset,
+                                                                     model.target_value_params().size());
   const auto batch = random_batch<kTiny, double>(3, 5, rng);
   nn::Batch<double, 2> eps(2, 15);
   test::fill_normal(eps, rng);
@@ -63,16 +71,16 @@ TEST_CASE("the complete model loss matches finite differences", "[model][gradien
   auto loss = [&] { return model.model_forward(batch).total; };
 
   const Group groups[] = {
-      {"encoder", Tiny::encoder_offset, Tiny::Encoder::param_count},
-      {"dynamics", Tiny::dynamics_offset, Tiny::Dynamics::param_count},
-      {"reward", Tiny::reward_offset, Tiny::Reward::param_count},
-      {"value.q0", Tiny::value_offset, Tiny::Value::param_count},
-      {"value.q1", Tiny::value_offset + Tiny::Value::param_count, Tiny::Value::param_count},
+      {"encoder", TinyModel::encoder_offset, Tiny::Encoder::param_count},
+      {"dynamics", TinyModel::dynamics_offset, Tiny::Dynamics::param_count},
+      {"reward", TinyModel::reward_offset, Tiny::Reward::param_count},
+      {"value.q0", TinyModel::value_offset, Tiny::Value::param_count},
+      {"value.q1", TinyModel::value_offset + Tiny::Value::param_count, Tiny::Value::param_count},
   };
   for (const Group& g : groups) {
     INFO("group " << g.name);
     const Eigen::VectorXd numeric =
-        test::numerical_gradient(loss, model.model_params().data() + g.offset, g.size);
+        test::numerical_gradient(loss, model.model().model_params().data() + g.offset, g.size);
     const Eigen::VectorXd exact = analytic.segment(g.offset, g.size);
     CHECK(exact.norm() > 0.0);
     CHECK(test::relative_error(exact, numeric) < 1e-6);
@@ -80,9 +88,9 @@ TEST_CASE("the complete model loss matches finite differences", "[model][gradien
 }
 
 TEST_CASE("the complete policy loss matches finite differences", "[model][gradient]") {
-  Tiny model(ModelConfig{}, 5);
+  Tiny model(model_config(), LearnerConfig{}, 5);
   Rng rng(23);
-  perturb(model.policy_params(), rng, 0.3);
+  perturb(model.model().policy_params(), rng, 0.3);
   const Index size = 6;
   const int horizon = 3;
   const auto batch = random_batch<kTiny, double>(horizon, size, rng);
@@ -101,7 +109,7 @@ TEST_CASE("the complete policy loss matches finite differences", "[model][gradie
   const nn::Arena<double> analytic = model.policy_grads();
   auto loss = [&] { return model.policy_forward(zs, expert_mean, expert_std, eps, size, false); };
   const Eigen::VectorXd numeric =
-      test::numerical_gradient(loss, model.policy_params().data(), Tiny::policy_param_count);
+      test::numerical_gradient(loss, model.model().policy_params().data(), Tiny::policy_param_count);
   CHECK(analytic.norm() > 0.0);
   CHECK(test::relative_error(analytic, numeric) < 1e-6);
   CHECK(model.scale().value() == 1.7);
@@ -111,8 +119,7 @@ TEST_CASE("losses fall on fixed synthetic data", "[model][learning]") {
   // Linear dynamics s' = 0.9 s + 0.5 B a with a reward that depends on the state; the
   // expert is a fixed function of the observation.
   constexpr Dims kSmall{.obs = 6, .action = 2, .latent = 32, .mlp = 64, .enc = 32};
-  using Model = WorldModel<kSmall, float>;
-  Model model(ModelConfig{}, 1);
+  Learner<kSmall, float> model(model_config(), LearnerConfig{}, 1);
   Rng rng(99);
   const int h = 3;
   const Index size = 64;
@@ -154,74 +161,76 @@ TEST_CASE("losses fall on fixed synthetic data", "[model][learning]") {
 }
 
 TEST_CASE("pretraining updates skip the policy step but move the target", "[model]") {
-  Tiny model(ModelConfig{}, 2);
+  Tiny model(model_config(), LearnerConfig{}, 2);
   Rng rng(4);
   const auto batch = random_batch<kTiny, double>(3, 4, rng);
-  const nn::Arena<double> policy_before = model.policy_params();
+  const nn::Arena<double> policy_before = model.model().policy_params();
   const nn::Arena<double> target_before = model.target_value_params();
-  perturb(model.model_params(), rng, 0.05);  // online and target now differ
-  const auto info = model.update(batch, true);
+  perturb(model.model().model_params(), rng, 0.05);  // online and target now differ
+  const auto info = model.update(batch, UpdatePhase::pretraining);
   CHECK_FALSE(info.policy_updated);
-  CHECK(model.policy_params() == policy_before);
+  CHECK(model.model().policy_params() == policy_before);
   CHECK(model.target_value_params() != target_before);
   CHECK(model.scale().value() == 1.0);
 }
 
 TEST_CASE("a non-finite loss skips the update and changes nothing", "[model]") {
-  Tiny model(ModelConfig{}, 2);
+  Tiny model(model_config(), LearnerConfig{}, 2);
   Rng rng(6);
   auto batch = random_batch<kTiny, double>(3, 4, rng);
   batch.reward(0, 2) = std::numeric_limits<double>::quiet_NaN();
-  const nn::Arena<double> params = model.model_params();
-  const nn::Arena<double> policy = model.policy_params();
+  const nn::Arena<double> params = model.model().model_params();
+  const nn::Arena<double> policy = model.model().policy_params();
   const nn::Arena<double> target = model.target_value_params();
   const auto info = model.update(batch);
   CHECK(info.skipped);
-  CHECK(model.model_params() == params);
-  CHECK(model.policy_params() == policy);
+  CHECK(model.model().model_params() == params);
+  CHECK(model.model().policy_params() == policy);
   CHECK(model.target_value_params() == target);
   CHECK(model.rest_adam().step == 0);
   CHECK(model.policy_adam().step == 0);
 }
 
-TEST_CASE("initialisation follows the spec, with the reference value option", "[model][init]") {
-  Tiny spec(ModelConfig{}, 1);
+TEST_CASE("initialisation follows docs/algorithm.md, with the reference value option", "[model][init]") {
+  Tiny spec(model_config(), LearnerConfig{}, 1);
   const Index last_w = Tiny::Value::offsets[2];
   const Index last_size = Tiny::Value::LayerAt<2>::param_count;
   for (int q = 0; q < 2; ++q) {
-    CHECK(Eigen::Map<const Eigen::VectorXd>(spec.value_params(q) + last_w, last_size).isZero(0));
+    CHECK(Eigen::Map<const Eigen::VectorXd>(spec.model().value_params(q) + last_w, last_size).isZero(0));
   }
   CHECK(spec.target_value_params() ==
-        spec.model_params().segment(Tiny::value_offset, spec.target_value_params().size()));
-  const Index reward_last = Tiny::reward_offset + Tiny::Reward::offsets[2];
-  CHECK(spec.model_params().segment(reward_last, Tiny::Reward::LayerAt<2>::param_count).isZero(0));
+        spec.model().model_params().segment(TinyModel::value_offset, spec.target_value_params().size()));
+  const Index reward_last = TinyModel::reward_offset + Tiny::Reward::offsets[2];
+  CHECK(spec.model().model_params().segment(reward_last, Tiny::Reward::LayerAt<2>::param_count).isZero(0));
 
-  ModelConfig reference;
+  LearnerConfig reference;
   reference.value_init = ValueInit::reference;
-  Tiny ref(reference, 1);
+  Tiny ref(model_config(), reference, 1);
   // First layer uniform in ±1/√latent, last weight zero, last bias uniform in ±1/√mlp.
-  const Eigen::Map<const Eigen::VectorXd> first(ref.value_params(0), 16 * 12);
+  const Eigen::Map<const Eigen::VectorXd> first(ref.model().value_params(0), 16 * 12);
   CHECK(first.cwiseAbs().maxCoeff() <= 1.0 / std::sqrt(16.0));
   CHECK(first.cwiseAbs().maxCoeff() > 0.1);
-  const double* last = ref.value_params(0) + last_w;
+  const double* last = ref.model().value_params(0) + last_w;
   CHECK(Eigen::Map<const Eigen::VectorXd>(last, 12 * 101).isZero(0));
   const Eigen::Map<const Eigen::VectorXd> bias(last + 12 * 101, 101);
   CHECK(bias.cwiseAbs().maxCoeff() <= 1.0 / std::sqrt(12.0));
   CHECK(bias.cwiseAbs().maxCoeff() > 0.0);
 }
 
-TEST_CASE("impossible model configurations are rejected with a sentence", "[model][config]") {
-  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.horizon = 0; }, "horizon");
-  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.td_horizon = 0; }, "td_horizon");
-  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.discount = 1.5; }, "discount");
-  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.rho = 0.0; }, "rho");
-  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.lr = -1.0; }, "lr");
-  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.adam_beta2 = 1.0; }, "adam_beta2");
-  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.grad_clip_norm = 0.0; }, "grad_clip_norm");
-  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.value_dropout = 1.0; }, "value_dropout");
-  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.vmin = 10.0; }, "vmin");
-  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.log_std = {1.0, -3.0}; }, "lo < hi");
-  CHECK_THROWS_AS(Tiny(ModelConfig{.horizon = 0}), ConfigError);
+TEST_CASE("impossible model and learner configurations are rejected with a sentence", "[model][config]") {
+  const ModelConfig valid = model_config();
+  test::check_rejects<LearnerConfig>([](LearnerConfig& c) { c.td_horizon = 0; }, "td_horizon");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.discount = 1.5; }, "discount", valid);
+  test::check_rejects<ModelConfig>([](ModelConfig&) {}, "derives it from the episode length");  // -1: not resolved
+  test::check_rejects<LearnerConfig>([](LearnerConfig& c) { c.rho = 0.0; }, "rho");
+  test::check_rejects<LearnerConfig>([](LearnerConfig& c) { c.lr = -1.0; }, "lr");
+  test::check_rejects<LearnerConfig>([](LearnerConfig& c) { c.adam_beta2 = 1.0; }, "adam_beta2");
+  test::check_rejects<LearnerConfig>([](LearnerConfig& c) { c.grad_clip_norm = 0.0; }, "grad_clip_norm");
+  test::check_rejects<LearnerConfig>([](LearnerConfig& c) { c.value_dropout = 1.0; }, "value_dropout");
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.vmin = 10.0; }, "vmin", valid);
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.log_std = {1.0, -3.0}; }, "lo < hi", valid);
+  CHECK_THROWS_AS(Tiny(valid, LearnerConfig{.td_horizon = 0}, 1), ConfigError);
+  CHECK_THROWS_AS(Tiny(ModelConfig{}, LearnerConfig{}, 1), ConfigError);
   CHECK(discount_from_episode_length(500) == Approx(0.99).epsilon(1e-15));
   CHECK(discount_from_episode_length(10) == 0.95);
   CHECK(discount_from_episode_length(1e6) == 0.995);

@@ -1,5 +1,5 @@
-// An agent over a type that is not an environment must be rejected with a sentence.
-#include "bmpc/agent/agent.hpp"
+// A trainer over a type that is not an environment must be rejected with a sentence.
+#include "bmpc/agent/trainer.hpp"
 #include "bmpc/env/point_mass.hpp"
 
 struct NotAnEnvironment {
@@ -16,4 +16,4 @@ using Env = NotAnEnvironment;
 using Env = bmpc::PointMass;
 #endif
 
-int main() { return sizeof(bmpc::Agent<Env, kDims>) > 0 ? 0 : 1; }
+int main() { return sizeof(bmpc::Trainer<Env, kDims>) > 0 ? 0 : 1; }

@@ -1,0 +1,70 @@
+#pragma once
+/// \file
+/// \brief What an update consumes and reports: `TrainingBatch` (sampled by the replay
+/// buffer), `ModelLosses` and `UpdateInfo`. Kept apart from the learner so that the
+/// buffer does not depend on it.
+
+#include "bmpc/model/dims.hpp"
+#include "bmpc/nn/tensor.hpp"
+
+namespace bmpc {
+
+/// \brief One training batch of `size` sequences of H + 1 steps, time-major: column
+/// t · size + b holds step t of sequence b (docs/algorithm.md §6.3).
+/// \tparam D the sizes
+/// \tparam S scalar type
+template <Dims D, typename S = float>
+struct TrainingBatch {
+  int horizon = 0;                     ///< H: model steps per sequence
+  nn::Index size = 0;                  ///< sequences per batch
+  nn::Batch<S, D.obs> obs;             ///< o_0..o_H: obs × (H + 1) · size
+  nn::Batch<S, D.action> action;       ///< a_0..a_{H-1}: action × H · size
+  nn::Batch<S, 1> reward;              ///< r_0..r_{H-1}: 1 × H · size
+  nn::Batch<S, D.action> expert_mean;  ///< planner's μᴱ at o_t: action × H · size; NaN reads as 0
+  nn::Batch<S, D.action> expert_std;   ///< planner's σᴱ at o_t: action × H · size; NaN reads as 1
+
+  /// Sets horizon = `h`, size = `n` and resizes every batch to match.
+  void resize(int h, nn::Index n) {
+    horizon = h;
+    size = n;
+    obs.resize(D.obs, (h + 1) * n);
+    action.resize(D.action, h * n);
+    reward.resize(1, h * n);
+    expert_mean.resize(D.action, h * n);
+    expert_std.resize(D.action, h * n);
+  }
+};
+
+/// Losses of the model step (docs/algorithm.md §3.2), already weighted by ρ^t and averaged.
+/// \tparam S scalar type
+template <typename S>
+struct ModelLosses {
+  S consistency = 0;  ///< mean squared error of z_{t+1} against ẑ_{t+1} = encoder(o_{t+1})
+  S reward = 0;       ///< cross-entropy of the reward logits against two-hot r_t
+  S value = 0;        ///< cross-entropy of each value member against two-hot y_t, mean over members
+  S total = 0;        ///< c_cons · consistency + c_rew · reward + c_val · value
+};
+
+/// Which kind of update to run (docs/algorithm.md §6.2).
+enum class UpdatePhase {
+  training,     ///< model step, policy step, target update; reanalysis on schedule
+  pretraining,  ///< model step and target update only: no policy step, no reanalysis
+};
+
+/// What one update reports.
+/// \tparam S scalar type
+template <typename S>
+struct UpdateInfo {
+  ModelLosses<S> model;    ///< losses of the model step
+  S model_grad_norm = 0;   ///< before clipping
+  S policy_loss = 0;       ///< imitation loss (docs/algorithm.md §4); 0 when pretraining or skipped
+  S policy_grad_norm = 0;  ///< before clipping
+  S scale = 1;             ///< running KL scale after the update
+  S policy_std = 0;        ///< mean σ of the policy over the batch
+  S policy_entropy = 0;    ///< mean -log p of the policy samples
+  S kl = 0;                ///< mean KL(π ‖ expert), unscaled
+  bool policy_updated = false;  ///< the policy step was taken (finite loss and gradient)
+  bool skipped = false;    ///< a non-finite loss or gradient: nothing was changed
+};
+
+}  // namespace bmpc

@@ -1,0 +1,70 @@
+// The training loop's own duties: the episode length is a time limit, the run's
+// configuration is written into its folder, and the trainer takes its types from its
+// arguments.
+
+#include <catch2/catch.hpp>
+
+#include <filesystem>
+
+#include "bmpc/agent.hpp"
+#include "bmpc/env/point_mass.hpp"
+#include "support/light_agent.hpp"
+
+using namespace bmpc;
+namespace fs = std::filesystem;
+
+namespace {
+// A point mass whose episodes never end by themselves.
+struct Endless : PointMass {
+  StepResult<4> step(const ActionVector<2>& a) {
+    auto r = PointMass::step(a);
+    r.truncated = false;
+    return r;
+  }
+};
+}  // namespace
+
+TEST_CASE("the trainer ends episodes at the agent's episode length", "[trainer]") {
+  AgentConfig config = test::light_config();
+  config.episode_length = 40;
+  Agent<test::kLightDims> agent(config, 400);
+  Endless env;
+  TrainerConfig run;
+  run.total_steps = 400;
+  run.eval_every = 200;
+  run.eval_episodes = 1;
+  run.progress = nullptr;
+  Trainer trainer(agent, env, env, run);  // the types come from the arguments
+  static_assert(std::is_same_v<decltype(trainer), Trainer<Endless, test::kLightDims>>);
+  trainer.run();
+  CHECK(trainer.state().step == 400);
+  CHECK(trainer.state().episode == 10);
+  for (const auto& span : agent.buffer().episodes()) CHECK(span.length == 41);  // reset record + 40 steps
+  // Evaluation episodes end there too: the return is at most 40 (reward ≤ 1 per step).
+  CHECK(trainer.last_eval(ActingPolicy::planner).mean <= 40.0);
+  CHECK(trainer.last_eval(ActingPolicy::planner).episodes == 1);
+}
+
+TEST_CASE("a run writes its effective configuration into its folder", "[trainer]") {
+  const fs::path dir = fs::temp_directory_path() / ("bmpc_trainer_config_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  Agent<test::kLightDims> agent(test::light_config(), 100);
+  PointMass env;
+  TrainerConfig run;
+  run.total_steps = 100;
+  run.eval_episodes = 0;
+  run.output_dir = dir;
+  run.progress = nullptr;
+  Trainer trainer(agent, env, env, run);
+  trainer.run();
+  REQUIRE(fs::exists(trainer.config_path()));
+  std::ifstream in(trainer.config_path());
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  CHECK(text == trainer.config_text());
+  // It reads back to the same settings.
+  const std::string agent_part = text.substr(text.find("[agent]\n") + 8, text.find("\n[trainer]") - text.find("[agent]\n") - 8);
+  AgentConfig back;
+  io::config_from_text(agent_part, back, "config.toml");
+  CHECK(back == agent.config());
+  fs::remove_all(dir);
+}

@@ -1,0 +1,159 @@
+// Deployment without the trainer: the network policy alone (Policy) and the planner
+// over an exported inference model (load_model), from exported files and from training
+// checkpoints; what they refuse; and the file format's byte-order mark.
+
+#include <catch2/catch.hpp>
+
+#include <filesystem>
+#include <fstream>
+
+#include "bmpc/agent.hpp"
+#include "bmpc/deploy.hpp"
+#include "bmpc/env/point_mass.hpp"
+#include "support/light_agent.hpp"
+
+using namespace bmpc;
+namespace fs = std::filesystem;
+using Catch::Matchers::Contains;
+
+namespace {
+constexpr Dims kDims = test::kLightDims;
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("bmpc_deploy_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+// A trained light agent (a short run) and the files its trainer wrote.
+struct Trained {
+  fs::path dir = temp_dir("trained");
+  Agent<kDims> agent{test::light_config(), 300};
+  Trained() {
+    PointMass env;
+    TrainerConfig run;
+    run.total_steps = 300;
+    run.eval_episodes = 0;
+    run.output_dir = dir;
+    run.progress = nullptr;
+    run.task = "point-mass";
+    Trainer trainer(agent, env, env, run);
+    trainer.run();
+  }
+  ~Trained() { fs::remove_all(dir); }
+};
+
+Trained& trained() {
+  static Trained t;
+  return t;
+}
+}  // namespace
+
+TEST_CASE("the deployed policy acts as the agent's network policy", "[deploy]") {
+  auto& t = trained();
+  REQUIRE(fs::exists(t.dir / "policy.bin"));
+  const auto from_export = Policy<kDims>::load(t.dir / "policy.bin");
+  const auto from_checkpoint = Policy<kDims>::load(t.dir / "checkpoint.bin");
+  Policy<kDims> a = from_export, b = from_checkpoint, c(t.agent.model());
+  for (std::uint64_t seed = 0; seed < 5; ++seed) {
+    const Observation<4> obs = PointMass{}.reset(seed);
+    const auto expected = t.agent.act(obs, {.policy = ActingPolicy::network, .first_step = true, .noise = Noise::none}).action;
+    CHECK(a.act(obs) == expected);
+    CHECK(b.act(obs) == expected);
+    CHECK(c.act(obs) == expected);
+  }
+  Observation<4> bad = PointMass{}.reset(1);
+  bad(0) = std::numeric_limits<float>::quiet_NaN();
+  CHECK(a.act(bad).isZero(0));
+  CHECK(a.rejected() == 1);
+}
+
+TEST_CASE("the exported file is small: the policy holds a fraction of the agent", "[deploy]") {
+  auto& t = trained();
+  const auto policy = Policy<kDims>::load(t.dir / "policy.bin");
+  const std::size_t weights = sizeof(float) * static_cast<std::size_t>(Policy<kDims>::Encoder::param_count +
+                                                                       Policy<kDims>::PolicyNet::param_count);
+  CHECK(policy.resident_bytes() >= weights);
+  CHECK(policy.resident_bytes() < 3 * weights + 16 * 1024);
+  // The exported file holds the inference model and its settings, no learner and no buffer.
+  CHECK(fs::file_size(t.dir / "policy.bin") < fs::file_size(t.dir / "checkpoint.bin") / 3);
+  const io::CheckpointReader exported(t.dir / "policy.bin");
+  CHECK(exported.header().kind == io::FileKind::model);
+  CHECK_FALSE(exported.has("learner.target_value"));
+  CHECK_FALSE(exported.has("buffer.state"));
+}
+
+TEST_CASE("a planner over an exported model plans as the agent's planner", "[deploy][planning]") {
+  auto& t = trained();
+  for (const char* name : {"policy.bin", "checkpoint.bin"}) {
+    INFO(name);
+    const auto file = load_model<kDims>(t.dir / name);
+    CHECK(file.config == t.agent.config());
+    CHECK(file.model.model_params() == t.agent.model().model_params());
+    CHECK(file.model.policy_params() == t.agent.model().policy_params());
+    ThreadPool pool(1);
+    Mppi planner(file.model, file.config.planner, pool, 1, 99);
+    Mppi reference(t.agent.model(), t.agent.config().planner, pool, 1, 99);
+    const Observation<4> obs = PointMass{}.reset(3);
+    const auto& p = planner.plan(file.model, obs, {.first_step = true, .noise = Noise::none});
+    const auto& q = reference.plan(t.agent.model(), obs, {.first_step = true, .noise = Noise::none});
+    CHECK(p.action == q.action);
+    CHECK(p.value == q.value);
+  }
+}
+
+TEST_CASE("deployment loaders refuse what they cannot use, with a reason", "[deploy][checkpoint]") {
+  auto& t = trained();
+  const fs::path dir = temp_dir("refuse");
+  SECTION("other sizes") {
+    using Small = Policy<PresetSmall<4, 2>>;
+    CHECK_THROWS_WITH(Small::load(t.dir / "policy.bin"), Contains("latent=64"));
+    CHECK_THROWS_WITH((load_model<PresetSmall<4, 2>>(t.dir / "checkpoint.bin")), Contains("expected float obs=4"));
+  }
+  SECTION("an exported model is not a training checkpoint") {
+    Agent<kDims> agent(test::light_config(), 300);
+    CHECK_THROWS_WITH(load_checkpoint(agent, t.dir / "policy.bin"),
+                      Contains("it is an exported model, expected a training checkpoint"));
+  }
+  SECTION("a corrupt or truncated file") {
+    fs::copy_file(t.dir / "policy.bin", dir / "cut.bin");
+    fs::resize_file(dir / "cut.bin", fs::file_size(dir / "cut.bin") - 9);
+    CHECK_THROWS_WITH(Policy<kDims>::load(dir / "cut.bin"), Contains("truncated"));
+  }
+  SECTION("a file of the other byte order") {
+    std::ifstream in(t.dir / "policy.bin", std::ios::binary);
+    std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::reverse(bytes.begin() + 12, bytes.begin() + 16);  // the byte-order mark after magic and version
+    CHECK_THROWS_WITH(io::CheckpointReader(std::move(bytes), "swapped"),
+                      Contains("written on a machine of the other byte order"));
+  }
+  SECTION("a checkpoint of other model settings") {
+    AgentConfig other = test::light_config();
+    other.model.log_std.lo = -4.0;
+    Agent<kDims> agent(other, 300);
+    CHECK_THROWS_WITH(load_checkpoint(agent, t.dir / "checkpoint.bin"),
+                      Contains("model settings differ") && Contains("model.log_std_min = -3.0 in the file") &&
+                          Contains("model.log_std_min = -4.0 here"));
+  }
+  SECTION("non-finite weights are not exported") {
+    Agent<kDims> agent(test::light_config(), 300);
+    agent.model().policy_params()(0) = std::numeric_limits<float>::quiet_NaN();
+    CHECK_THROWS_AS(export_policy(agent, dir / "nan.bin"), NumericError);
+    CHECK_FALSE(fs::exists(dir / "nan.bin"));
+  }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a checkpoint records the run's configuration and the task", "[deploy][checkpoint]") {
+  auto& t = trained();
+  const io::CheckpointReader file(t.dir / "checkpoint.bin");
+  CHECK(file.header().sizes() == kDims);
+  CHECK(read_agent_config(file) == t.agent.config());
+  CHECK(read_trainer_config(file).task == "point-mass");
+  CHECK(read_trainer_config(file).total_steps == 300);
+  // The run's folder holds the same, as TOML.
+  std::ifstream in(t.dir / "config.toml");
+  const std::string toml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  CHECK_THAT(toml, Contains("[agent]\nmodel.discount = 0.95\n") && Contains("[trainer]\ntask = \"point-mass\"\n"));
+}
