@@ -1,4 +1,4 @@
-// The spec's dynamics net at TD-MPC2's 1M and 5M sizes (6 actions): inference forward
+// The dynamics net of docs/algorithm.md §1.2 at TD-MPC2's 1M and 5M sizes (6 actions): inference forward
 // and training forward + backward, next to plain Eigen matrix products of the same
 // shapes (the ceiling). GFLOP/s counts the matrix products only: 2·in·out per sample
 // and layer forward, three times that for forward + backward.

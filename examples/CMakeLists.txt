@@ -1,5 +1,5 @@
 # Every example is also registered as a test (with a short run), so examples cannot rot.
-# The sanitizer build (BMPC_SANITIZE) leaves these out: their runs use the spec's full
+# The sanitizer build (BMPC_SANITIZE) leaves these out: their runs use the full
 # planner, tens of minutes under the sanitizers; the library code they call has its
 # own tests there. It keeps the MuJoCo tasks and their tests.
 if(NOT BMPC_SANITIZE)

@@ -28,7 +28,7 @@ for stage in $stages; do
       run_stage release "$@" ;;
     sanitize)
       BMPC_BUILD_DIR="$BMPC_ROOT/build/sanitize"
-      # The MuJoCo tasks without agents: bmpc-train's runs use the spec's full planner,
+      # The MuJoCo tasks without agents: bmpc-train's runs use the full planner of docs/algorithm.md,
       # too slow under the sanitizers (their library code is tested there on its own).
       bmpc_build -DBMPC_SANITIZE=ON -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF \
         -DBMPC_INSTALL=OFF -DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES=""

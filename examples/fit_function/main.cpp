@@ -1,4 +1,4 @@
-// Fits a network of the spec's building blocks to a 2-D function with Adam and
+// Fits a network of the building blocks of docs/algorithm.md §1.1 to a 2-D function with Adam and
 // global-norm clipping, printing the training and held-out loss as it goes.
 //
 //   bmpc_fit_function [--steps N] [--batch B] [--seed S]

@@ -41,7 +41,7 @@ fs::path temp_dir(const std::string& name) {
 }
 }  // namespace
 
-TEST_CASE("agent defaults follow the spec", "[agent][config]") {
+TEST_CASE("agent defaults follow docs/algorithm.md", "[agent][config]") {
   const AgentConfig c = AgentConfig{}.resolved(1'000'000);
   CHECK(c.seed_steps == 2500);
   CHECK(c.model.discount == Approx(0.99).epsilon(1e-12));  // one discount: the model's, read by the planner

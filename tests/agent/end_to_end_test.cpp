@@ -18,7 +18,7 @@ TEST_CASE("BMPC learns to reach the target", "[agent][learning][full]") {
   AgentConfig config;
   config.episode_length = 50;
   config.seed_steps = 500;
-  config.planner.num_samples = 256;  // half the spec's samples and elites: CI budget
+  config.planner.num_samples = 256;  // half the default samples and elites: CI budget
   config.planner.num_elites = 32;
   config.planner.num_pi_trajs = 12;
   Agent<kDims> agent(config, 1200);

@@ -1,4 +1,4 @@
-// Initialisation statistics (spec §1).
+// Initialisation statistics (docs/algorithm.md §1.4).
 
 #include <catch2/catch.hpp>
 #include <cmath>

@@ -37,7 +37,7 @@ ThreadPool& pool_of(int threads) {
 static_assert(check_planning_model<Model3>());
 static_assert(check_planning_model<Model<Dims{.obs = 4, .action = 2, .latent = 16, .mlp = 8, .enc = 8}>>());
 
-// Tolerances, from 200 seeds × 4 targets (two near the box edge) at the spec defaults,
+// Tolerances, from 200 seeds × 4 targets (two near the box edge) at docs/algorithm.md's defaults,
 // worst case in brackets: the final μ lies within 0.05 of the optimum (0.038); the
 // returned a* is one elite drawn by weight, which scatters by about σ ≥ min_std = 0.05,
 // so within 0.2 (0.162).

@@ -83,7 +83,7 @@ using namespace bmpc;
 constexpr Dims kDims = PresetSmall<24, 6>;
 using SmallModel = bmpc::Model<kDims>;
 
-// A model with the spec's initialisation (non-trivial weights everywhere but the zeroed heads).
+// A model with the initialisation of docs/algorithm.md §1.4 (non-trivial weights everywhere but the zeroed heads).
 SmallModel initialised_model() {
   SmallModel model(ModelConfig{.discount = 0.99});
   Rng rng(1);

@@ -23,7 +23,7 @@ inline void add_train_options(CLI::App& app, TrainOptions& o, bool& list) {
   app.add_option("--eval-episodes", o.eval_episodes, "episodes per evaluation")->capture_default_str()->check(CLI::NonNegativeNumber);
   app.add_option("--checkpoint-every", o.checkpoint_every, "steps between checkpoints (0: at the end only)")
       ->capture_default_str()->check(CLI::NonNegativeNumber);
-  app.add_option("--seed-steps", o.seed_steps, "random-action steps before the first update (-1: the spec's 2500)")
+  app.add_option("--seed-steps", o.seed_steps, "random-action steps before the first update (-1: max(1000, 5 x episode length) = 2500)")
       ->capture_default_str()->check(CLI::Range(-1L, 1L << 40));
   app.add_option("--stop-at", o.stop_at, "stop (with a checkpoint) at the first episode end at or after this step")
       ->check(CLI::NonNegativeNumber);

@@ -1,6 +1,6 @@
 #pragma once
 // The model presets the programs offer, by name. `cpu` is sized so that a 100k-step
-// cartpole-swingup run with the spec's planning and reanalysis fits an afternoon on two
+// cartpole-swingup run with the default planning and reanalysis fits an afternoon on two
 // cores (docs/results.md); the others are the library's presets.
 
 #include <bmpc/model/dims.hpp>

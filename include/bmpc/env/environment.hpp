@@ -9,7 +9,7 @@
 
 namespace bmpc {
 
-/// An observation of `Dim` entries (float, as the spec's observations).
+/// An observation of `Dim` entries (float32, as DeepMind Control's, docs/algorithm.md §6.5).
 template <int Dim>
 using Observation = Eigen::Matrix<float, Dim, 1>;
 

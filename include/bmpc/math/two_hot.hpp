@@ -1,6 +1,6 @@
 #pragma once
 /// \file
-/// \brief Discrete regression (spec §1): symlog / symexp, two-hot encoding over a
+/// \brief Discrete regression (docs/algorithm.md §1.5): symlog / symexp, two-hot encoding over a
 /// uniform support in symlog space, decoding, and the soft cross-entropy with its
 /// gradient. Logits are batches of `Bins` rows × one column per sample.
 
@@ -26,7 +26,7 @@ S symexp(S y) noexcept {
 }
 
 /// \brief Two-hot regression over `Bins` support points vmin + i · bin_size in symlog
-/// space (spec: 101 bins on [-10, 10], bin size 0.2).
+/// space (docs/algorithm.md §1.5: 101 bins on [-10, 10], bin size 0.2).
 /// \tparam Bins number of support points (at least 2)
 template <int Bins>
 class TwoHot {

@@ -56,7 +56,7 @@ constexpr bool check_dims() {
 template <int Obs, int Action>
 inline constexpr Dims Preset1M{.obs = Obs, .action = Action, .latent = 128, .mlp = 384, .enc = 256};
 
-/// TD-MPC2's 5M model (the spec default sizes): enc 256, mlp 512, latent 512.
+/// TD-MPC2's 5M model (the default sizes of docs/algorithm.md §1.2): enc 256, mlp 512, latent 512.
 template <int Obs, int Action>
 inline constexpr Dims Preset5M{.obs = Obs, .action = Action, .latent = 512, .mlp = 512, .enc = 256};
 

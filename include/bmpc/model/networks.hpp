@@ -1,6 +1,6 @@
 #pragma once
 /// \file
-/// \brief The five networks of the spec (§1, table), as Mlp types built from a Dims.
+/// \brief The five networks of docs/algorithm.md §1.2, as Mlp types built from a Dims.
 
 #include <utility>
 

@@ -69,7 +69,7 @@ struct Mish {
 
 /// \brief SimNorm (Lovett et al., used by TD-MPC2): softmax inside each group of
 /// `Group` consecutive features.
-/// \tparam Group the group size (8 in the spec).
+/// \tparam Group the group size (8 in docs/algorithm.md §1.1).
 template <int Group>
 struct SimNorm {
   static_assert(Group > 0, "bmpc::nn::SimNorm<Group>: the group size must be positive");

@@ -1,6 +1,6 @@
 #pragma once
 /// \file
-/// \brief Parameter initialisation (spec §1): Linear weights ~ truncated normal
+/// \brief Parameter initialisation (docs/algorithm.md §1.4): Linear weights ~ truncated normal
 /// (std 0.02, cut at ±2 in absolute value, as PyTorch's `trunc_normal_`), biases 0,
 /// LayerNorm gain 1 and bias 0, optionally a zeroed last layer; or PyTorch's default
 /// Linear initialisation, which the reference code leaves on its value ensemble.
@@ -22,7 +22,7 @@ enum class InitScheme {
 /// What happens to the last Linear layer of a network.
 enum class LastLayer {
   keep,         ///< initialised like every other layer
-  zero,         ///< weight and bias 0 (spec default for the reward and value nets)
+  zero,         ///< weight and bias 0 (the default for the reward and value nets)
   zero_weight,  ///< weight 0, bias as initialised (the reference code's value nets)
 };
 

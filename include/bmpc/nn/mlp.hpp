@@ -152,7 +152,7 @@ class Mlp {
   /// A zero-filled arena for this network's parameters (or gradients).
   static Arena<S> make_arena() { return Arena<S>::Zero(param_count); }
 
-  /// Initialises `params` (param_count scalars) as `options` says (spec §1 by default).
+  /// Initialises `params` (param_count scalars) as `options` says (docs/algorithm.md §1.4 by default).
   void init(S* params, Rng& rng, const InitOptions& options = {}) const {
     options.validate();
     init_layers(params, rng, options, std::make_index_sequence<num_layers>{});

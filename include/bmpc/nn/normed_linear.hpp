@@ -1,7 +1,7 @@
 #pragma once
 /// \file
 /// \brief `NormedLinear<In, Out, Act>`: Linear → dropout (training only) → LayerNorm →
-/// activation, the building block of every spec network (spec §1).
+/// activation, the building block of every network (docs/algorithm.md §1.1).
 
 #include <Eigen/Core>
 
