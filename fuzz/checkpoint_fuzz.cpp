@@ -13,7 +13,7 @@
 
 namespace {
 // Magic, version, byte order, kind, scalar size, size count, sizes, payload length.
-constexpr std::size_t kPayloadAt = 8 + 5 * 4 + 36 + 8;
+constexpr std::size_t kPayloadAt = 8 + 5 * 4 + 4 * bmpc::Dims::field_count + 8;
 
 void load(std::vector<char> bytes) {
   // A new agent for every input, so that a finding reproduces from its input alone.
@@ -73,7 +73,7 @@ std::vector<char> with_valid_envelope(std::vector<char> bytes) {
                                  static_cast<std::uint32_t>(h.dims.size())};
   std::memcpy(bytes.data(), bmpc::io::checkpoint_magic, 8);
   std::memcpy(bytes.data() + 8, words, sizeof(words));
-  std::memcpy(bytes.data() + 8 + sizeof(words), h.dims.data(), 36);
+  std::memcpy(bytes.data() + 8 + sizeof(words), h.dims.data(), 4 * bmpc::Dims::field_count);
   const std::uint64_t size = bytes.size() - payload_at - 8;
   std::memcpy(bytes.data() + payload_at - 8, &size, 8);
   const std::uint64_t sum = bmpc::io::fnv1a(std::string_view(bytes.data() + payload_at, size));

@@ -13,7 +13,7 @@ case " $stages " in
   *) bmpc_require_packages ;;
 esac
 # bmpc-train/bmpc-eval with the one agent their tests use (pendulum size, cpu preset).
-dmc=(-DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES=3x1)
+dmc=(-DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES=3x1 "-DBMPC_DMC_RECIPES=bmpc;tdmpc2")
 
 run_stage() {
   echo "== running the $1 tests"

@@ -28,13 +28,15 @@ bmpc_add_test(nn_tests
   nn/layers_test.cpp
   nn/mlp_test.cpp
   nn/optim_test.cpp)
-find_package(nlohmann_json 3 REQUIRED)
-bmpc_add_test(model_tests model/golden_test.cpp model/learner_test.cpp)
-target_link_libraries(model_tests PRIVATE nlohmann_json::nlohmann_json)
-target_compile_definitions(model_tests PRIVATE
-  BMPC_GOLDEN_FILE="${CMAKE_CURRENT_SOURCE_DIR}/data/bmpc_tiny.json")
-
 find_package(Threads REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+bmpc_add_test(model_tests model/golden_test.cpp model/tdmpc2_golden_test.cpp model/learner_test.cpp
+  model/recipes_test.cpp)
+target_link_libraries(model_tests PRIVATE nlohmann_json::nlohmann_json Threads::Threads)
+target_compile_definitions(model_tests PRIVATE
+  BMPC_GOLDEN_FILE="${CMAKE_CURRENT_SOURCE_DIR}/data/bmpc_tiny.json"
+  BMPC_TDMPC2_GOLDEN_FILE="${CMAKE_CURRENT_SOURCE_DIR}/data/tdmpc2_tiny.json")
+
 target_link_libraries(nn_tests PRIVATE Threads::Threads)
 
 # Checks of the build and the tooling rather than of run-time behaviour; the sanitizer
@@ -120,6 +122,8 @@ target_link_libraries(planning_tests PRIVATE Threads::Threads)
 bmpc_add_test(env_tests env/environment_test.cpp buffer/replay_buffer_test.cpp)
 bmpc_add_test(agent_tests agent/agent_test.cpp agent/trainer_test.cpp io/config_text_test.cpp)
 bmpc_add_test(deploy_tests deploy/deploy_test.cpp)
+bmpc_add_test(recipes_tests agent/recipes_agent_test.cpp agent/episodic_test.cpp)
+target_link_libraries(recipes_tests PRIVATE Threads::Threads)
 target_link_libraries(deploy_tests PRIVATE Threads::Threads)
 target_link_libraries(agent_tests PRIVATE Threads::Threads)
 # The sanitizer build runs the short learning test only (the full one takes tens of

@@ -28,6 +28,24 @@ target_compile_definitions(bmpc_dmc PRIVATE BMPC_MUJOCO_SOURCE_MODELS="${CMAKE_C
 set(BMPC_DMC_PRESETS "cpu;small;1m;5m" CACHE STRING "Model presets compiled into bmpc-train/bmpc-eval")
 set(BMPC_DMC_SIZES "3x1;5x1;6x1;6x2;9x2;8x2;17x6;24x6;15x4" CACHE STRING
   "Observation x action sizes compiled into bmpc-train/bmpc-eval (all tasks by default)")
+# Recipes (docs/recipes.md) compiled in: each needs the agent of its shape (value net and
+# policy count); recipes of one shape share it (tdmpc2 and variant3, variant1 and variant2).
+set(BMPC_DMC_RECIPES "bmpc;tdmpc2" CACHE STRING
+  "Recipes compiled into bmpc-train/bmpc-eval (any of bmpc, tdmpc2, variant1, variant2, variant3, variant3_released)")
+set(dmc_shape_bmpc bmpc)
+set(dmc_shape_tdmpc2 tdmpc2)
+set(dmc_shape_variant3 tdmpc2)
+set(dmc_shape_variant1 variant1)
+set(dmc_shape_variant2 variant1)
+set(dmc_shape_variant3_released variant3_released)
+set(dmc_shapes)
+foreach(recipe IN LISTS BMPC_DMC_RECIPES)
+  if(NOT DEFINED dmc_shape_${recipe})
+    message(FATAL_ERROR "BMPC_DMC_RECIPES: unknown recipe '${recipe}' (known: bmpc, tdmpc2, variant1, variant2, variant3, variant3_released)")
+  endif()
+  list(APPEND dmc_shapes ${dmc_shape_${recipe}})
+endforeach()
+list(REMOVE_DUPLICATES dmc_shapes)
 set(dmc_dims_cpu "PresetCpu")
 set(dmc_dims_small "bmpc::PresetSmall")
 set(dmc_dims_1m "bmpc::Preset1M")
@@ -48,11 +66,13 @@ foreach(size IN LISTS BMPC_DMC_SIZES)
     if(PRESET MATCHES "^[0-9]")
       set(PRESET_ID "p${PRESET}")
     endif()
-    set(tu ${CMAKE_CURRENT_BINARY_DIR}/instances/agent_${OBS}x${ACT}_${PRESET}.cpp)
-    configure_file(programs/instance.cpp.in ${tu} @ONLY)
-    list(APPEND instance_sources ${tu})
-    string(APPEND DECLARATIONS "Instance instance_${OBS}x${ACT}_${PRESET_ID}();\n")
-    string(APPEND ENTRIES "instance_${OBS}x${ACT}_${PRESET_ID}(), ")
+    foreach(SHAPE IN LISTS dmc_shapes)
+      set(tu ${CMAKE_CURRENT_BINARY_DIR}/instances/agent_${OBS}x${ACT}_${PRESET}_${SHAPE}.cpp)
+      configure_file(programs/instance.cpp.in ${tu} @ONLY)
+      list(APPEND instance_sources ${tu})
+      string(APPEND DECLARATIONS "Instance instance_${OBS}x${ACT}_${PRESET_ID}_${SHAPE}();\n")
+      string(APPEND ENTRIES "instance_${OBS}x${ACT}_${PRESET_ID}_${SHAPE}(), ")
+    endforeach()
   endforeach()
 endforeach()
 configure_file(programs/instances.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/instances/instances.cpp @ONLY)
@@ -75,7 +95,8 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
   # A short pendulum run through both programs: train, resume, evaluate, plot.
   set(run_dir ${CMAKE_CURRENT_BINARY_DIR}/program_test)
   # Fresh folders: a resume continues whatever metrics.csv its folder holds.
-  add_test(NAME "bmpc-train: fresh folders" COMMAND ${CMAKE_COMMAND} -E rm -rf ${run_dir} ${run_dir}_resumed)
+  add_test(NAME "bmpc-train: fresh folders" COMMAND ${CMAKE_COMMAND} -E rm -rf ${run_dir} ${run_dir}_resumed
+    ${run_dir}_tdmpc2)
   set_tests_properties("bmpc-train: fresh folders" PROPERTIES FIXTURES_SETUP dmc_folders)
   add_test(NAME "bmpc-train: short run" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1
     --steps 1500 --stop-at 1000 --seed-steps 500 --eval-every 500 --eval-episodes 1 --out ${run_dir})
@@ -100,7 +121,23 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     PASS_REGULAR_EXPRESSION "error: unknown task 'cartpole-juggle'; known tasks: pendulum-swingup, .*hopper-hop")
   add_test(NAME "bmpc-train: preset not compiled" COMMAND bmpc-train --task pendulum-swingup --preset 7m)
   set_tests_properties("bmpc-train: preset not compiled" PROPERTIES
-    PASS_REGULAR_EXPRESSION "error: preset '7m' is not compiled for pendulum-swingup; compiled: cpu")
+    PASS_REGULAR_EXPRESSION "error: preset '7m' is not compiled for pendulum-swingup with the recipe bmpc; compiled: cpu")
+  add_test(NAME "bmpc-train: unknown recipe lists the known ones" COMMAND bmpc-train --task pendulum-swingup
+    --recipe tdmpc3)
+  set_tests_properties("bmpc-train: unknown recipe lists the known ones" PROPERTIES
+    PASS_REGULAR_EXPRESSION "error: unknown recipe 'tdmpc3'; known recipes: bmpc, tdmpc2, variant1, .*variant3_released")
+  if("tdmpc2" IN_LIST BMPC_DMC_RECIPES)
+    # The TD-MPC2 recipe through the program, and its checkpoint through bmpc-eval.
+    add_test(NAME "bmpc-train: the tdmpc2 recipe" COMMAND bmpc-train --task pendulum-swingup --preset cpu
+      --recipe tdmpc2 --threads 1 --steps 1000 --seed-steps 500 --eval-every 1000 --eval-episodes 1
+      --out ${run_dir}_tdmpc2)
+    set_tests_properties("bmpc-train: the tdmpc2 recipe" PROPERTIES FIXTURES_SETUP dmc_tdmpc2 FIXTURES_REQUIRED dmc_folders
+      PASS_REGULAR_EXPRESSION "tdmpc2 on pendulum-swingup.*final evaluation: MPC policy")
+    add_test(NAME "bmpc-eval: a tdmpc2 checkpoint" COMMAND bmpc-eval ${run_dir}_tdmpc2/checkpoint.bin --episodes 1
+      --threads 1)
+    set_tests_properties("bmpc-eval: a tdmpc2 checkpoint" PROPERTIES FIXTURES_REQUIRED dmc_tdmpc2
+      PASS_REGULAR_EXPRESSION "at step 1000 .*evaluation: MPC policy")
+  endif()
   find_program(SYSTEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
   if(SYSTEM_PYTHON3)
     add_test(NAME "plot_curves: learning curve PNG" COMMAND ${SYSTEM_PYTHON3}

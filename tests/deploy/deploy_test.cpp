@@ -130,7 +130,7 @@ TEST_CASE("deployment loaders refuse what they cannot use, with a reason", "[dep
   }
   SECTION("a checkpoint of other model settings") {
     AgentConfig other = test::light_config();
-    other.model.log_std.lo = -4.0;
+    other.model.policy.log_std.lo = -4.0;
     Agent<kDims> agent(other, 300);
     CHECK_THROWS_WITH(load_checkpoint(agent, t.dir / "checkpoint.bin"),
                       Contains("model settings differ") && Contains("model.log_std_min = -3.0 in the file") &&
@@ -155,5 +155,6 @@ TEST_CASE("a checkpoint records the run's configuration and the task", "[deploy]
   // The run's folder holds the same, as TOML.
   std::ifstream in(t.dir / "config.toml");
   const std::string toml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  CHECK_THAT(toml, Contains("[agent]\nmodel.discount = 0.95\n") && Contains("[trainer]\ntask = \"point-mass\"\n"));
+  CHECK_THAT(toml, Contains("[agent]\nrecipe = \"bmpc\"\n") && Contains("\nmodel.discount = 0.95\n") &&
+                       Contains("[trainer]\ntask = \"point-mass\"\n"));
 }

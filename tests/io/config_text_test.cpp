@@ -15,7 +15,7 @@ using Catch::Matchers::Contains;
 TEST_CASE("every setting is written once and reads back exactly", "[config]") {
   AgentConfig c;
   c.model.discount = 0.987654321;
-  c.model.log_std = {-2.5, 0.75};
+  c.model.policy.log_std = {-2.5, 0.75};
   c.learner.lr = 1.0 / 3.0;
   c.learner.value_init = ValueInit::reference;
   c.planner.horizon = 5;

@@ -142,10 +142,10 @@ TEST_CASE("golden: configuration and discount", "[golden]") {
   CHECK(defaults.pi_adam_eps == c.at("pi_adam_eps").get<double>());
   CHECK(defaults.grad_clip_norm == c.at("grad_clip_norm").get<double>());
   CHECK(defaults.tau == c.at("tau").get<double>());
-  CHECK(model_defaults.log_std.lo == c.at("log_std_min").get<double>());
-  CHECK(model_defaults.log_std.hi == c.at("log_std_max").get<double>());
-  CHECK(model_defaults.explore_log_std.lo == c.at("expl_log_std_min").get<double>());
-  CHECK(model_defaults.explore_log_std.hi == c.at("expl_log_std_max").get<double>());
+  CHECK(model_defaults.policy.log_std.lo == c.at("log_std_min").get<double>());
+  CHECK(model_defaults.policy.log_std.hi == c.at("log_std_max").get<double>());
+  CHECK(model_defaults.policy.explore_log_std.lo == c.at("expl_log_std_min").get<double>());
+  CHECK(model_defaults.policy.explore_log_std.hi == c.at("expl_log_std_max").get<double>());
   CHECK(log_prob_constant == c.at("log_prob_constant").get<double>());
   CHECK(entropy_ratio_epsilon == c.at("entropy_scale_epsilon").get<double>());
   CHECK(Golden::Encoder::widths == std::array<int, 3>{5, 10, 16});
@@ -219,8 +219,8 @@ TEST_CASE("golden: every network's forward, stage by stage", "[golden]") {
   SECTION("policy, with both log-std bounds") {
     for (const char* key : {"policy", "policy_explore"}) {
       const Json& e = nets.at(key);
-      const LogStdBounds bounds = std::string(key) == "policy" ? model.config().log_std
-                                                                : model.config().explore_log_std;
+      const LogStdBounds bounds = std::string(key) == "policy" ? model.config().policy.log_std
+                                                                : model.config().policy.explore_log_std;
       nn::Batch<double, 16> z = array(e.at("input_z")).batch();
       nn::Batch<double, 2> eps = array(e.at("eps")).batch();
       nn::Batch<double, 2> action(2, kB), mean(2, kB), stdev(2, kB);
@@ -340,8 +340,8 @@ TEST_CASE("golden: maths helpers", "[golden][math]") {
     const ModelConfig config;
     Eigen::VectorXd a(s.size()), b(s.size());
     for (long i = 0; i < s.size(); ++i) {
-      a[i] = config.log_std.squash(s.data[i]);
-      b[i] = config.explore_log_std.squash(s.data[i]);
+      a[i] = config.policy.log_std.squash(s.data[i]);
+      b[i] = config.policy.explore_log_std.squash(s.data[i]);
     }
     check_close("log_std", a, t.at("log_std"));
     check_close("log_std_explore", b, t.at("log_std_explore"));

@@ -228,7 +228,7 @@ TEST_CASE("impossible model and learner configurations are rejected with a sente
   test::check_rejects<LearnerConfig>([](LearnerConfig& c) { c.grad_clip_norm = 0.0; }, "grad_clip_norm");
   test::check_rejects<LearnerConfig>([](LearnerConfig& c) { c.value_dropout = 1.0; }, "value_dropout");
   test::check_rejects<ModelConfig>([](ModelConfig& c) { c.vmin = 10.0; }, "vmin", valid);
-  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.log_std = {1.0, -3.0}; }, "lo < hi", valid);
+  test::check_rejects<ModelConfig>([](ModelConfig& c) { c.policy.log_std = {1.0, -3.0}; }, "lo < hi", valid);
   CHECK_THROWS_AS(Tiny(valid, LearnerConfig{.td_horizon = 0}, 1), ConfigError);
   CHECK_THROWS_AS(Tiny(ModelConfig{}, LearnerConfig{}, 1), ConfigError);
   CHECK(discount_from_episode_length(500) == Approx(0.99).epsilon(1e-15));

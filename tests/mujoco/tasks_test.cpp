@@ -29,6 +29,7 @@ const Facts kFacts[] = {
     {"pendulum-swingup", 3, 1, 1, 1, 0.02, 1.0},
     {"cartpole-balance", 5, 1, 2, 1, 0.01, 1.1},
     {"cartpole-swingup", 5, 1, 2, 1, 0.01, 1.1},
+    {"cartpole-balance-episodic", 5, 1, 2, 1, 0.01, 1.1},
     {"acrobot-swingup", 6, 1, 2, 1, 0.01, 2.0},
     {"reacher-easy", 6, 2, 2, 1, 0.02, 0.041888 + 0.035605 + 0.0041888},
     {"reacher-hard", 6, 2, 2, 1, 0.02, 0.041888 + 0.035605 + 0.0041888},
@@ -60,7 +61,7 @@ std::vector<double> start(dmc::Task& task, std::uint64_t seed) {
 
 }  // namespace
 
-TEST_CASE("the task table lists the fourteen tasks of the issue, in the facts sheet's sizes") {
+TEST_CASE("the task table lists every task with the facts sheet's sizes") {
   REQUIRE(dmc::task_names().size() == std::size(kFacts));
   for (const Facts& f : kFacts) {
     const dmc::TaskInfo info = dmc::task_info(f.task);
@@ -244,6 +245,37 @@ TEST_CASE("an LQR controller keeps cartpole-balance upright with high reward") {
     CHECK(obs[1] > 0.99);  // still upright
     CHECK(total > 900.0);
   }
+}
+
+TEST_CASE("cartpole-balance-episodic ends when the pole leaves 12 degrees, not while LQR balances it") {
+  dmc::ControlEnv<5, 1> env("cartpole-balance-episodic");
+  CHECK(dmc::task_info("cartpole-balance-episodic").terminates);
+  CHECK_FALSE(dmc::task_info("cartpole-balance").terminates);
+  // Zero action: the pole falls, and the step that takes it past 12° ends the episode.
+  auto obs = env.reset(4);
+  int steps = 0;
+  bmpc::StepResult<5> r;
+  do {
+    r = env.step(bmpc::ActionVector<1>::Zero());
+    CHECK(r.reward == 1.0);
+    ++steps;
+  } while (!r.terminated && steps < dmc::kControlStepsPerEpisode);
+  CHECK(r.terminated);
+  CHECK_FALSE(r.truncated);
+  CHECK(std::abs(std::atan2(r.observation[2], r.observation[1])) > 12.0 * std::numbers::pi / 180.0);
+  CHECK(steps < 300);
+  CHECK_THROWS_AS(env.step(bmpc::ActionVector<1>::Zero()), bmpc::Error);  // a new episode needs reset()
+  // The LQR controller of cartpole-balance keeps it going for the whole 1000 steps.
+  obs = env.reset(5);
+  for (int t = 0; t < dmc::kControlStepsPerEpisode; ++t) {
+    const double x = obs[0], theta = std::atan2(obs[2], obs[1]), v = obs[3], omega = obs[4];
+    bmpc::ActionVector<1> u;
+    u[0] = static_cast<float>(std::clamp(0.927 * x + 7.56 * theta + 1.15 * v + 1.85 * omega, -1.0, 1.0));
+    r = env.step(u);
+    REQUIRE_FALSE(r.terminated);
+    obs = r.observation;
+  }
+  CHECK(r.truncated);
 }
 
 TEST_CASE("walker-stand under zero action falls and earns little") {

@@ -296,7 +296,8 @@ namespace {
 // A valid checkpoint's bytes, with one int64 of section `name` replaced and the checksum
 // recomputed, so that only the loader's consistency checks can reject it.
 std::vector<char> with_value(std::vector<char> bytes, const std::string& name, std::size_t index, std::int64_t v) {
-  const std::size_t payload_at = 8 + 4 + 4 + 4 + 4 + 4 + 36 + 8;  // magic, version, order, kind, scalar, count, dims, size
+  // Magic, version, byte order, kind, scalar size, size count, sizes, payload length.
+  const std::size_t payload_at = 8 + 4 + 4 + 4 + 4 + 4 + 4 * Dims::field_count + 8;
   std::size_t p = payload_at;
   for (;;) {
     std::uint32_t len = 0;

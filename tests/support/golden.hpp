@@ -1,5 +1,5 @@
 #pragma once
-// Reading the golden reference file (tests/data/bmpc_tiny.json) and comparing with it.
+// Reading the golden reference files (tests/data/*_tiny.json) and comparing with them.
 // Arrays are {"shape": [...], "data": [...]} in row-major order; the tolerance rule is
 // |a - b| <= rtol |b| + atol max|b| elementwise.
 
@@ -19,14 +19,26 @@ namespace bmpc::test {
 
 using Json = nlohmann::json;
 
+/// The reference file at `path`, parsed once.
+inline Json read_golden(const char* path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(std::string("cannot open golden file ") + path);
+  return Json::parse(in);
+}
+
+/// tests/data/bmpc_tiny.json: one BMPC update.
 inline const Json& golden() {
-  static const Json data = [] {
-    std::ifstream in(BMPC_GOLDEN_FILE);
-    if (!in) throw std::runtime_error("cannot open golden file " BMPC_GOLDEN_FILE);
-    return Json::parse(in);
-  }();
+  static const Json data = read_golden(BMPC_GOLDEN_FILE);
   return data;
 }
+
+#ifdef BMPC_TDMPC2_GOLDEN_FILE
+/// tests/data/tdmpc2_tiny.json: one TD-MPC2 update (tools/golden/tdmpc2_tiny.py).
+inline const Json& tdmpc2_golden() {
+  static const Json data = read_golden(BMPC_TDMPC2_GOLDEN_FILE);
+  return data;
+}
+#endif
 
 /// A golden array: its shape and row-major data.
 struct Array {

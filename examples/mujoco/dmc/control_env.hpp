@@ -60,8 +60,9 @@ class ControlEnv {
     bmpc::StepResult<Obs> out;
     out.observation = observation();
     out.reward = task_->reward();
-    out.truncated = steps_ >= kControlStepsPerEpisode;
-    if (out.truncated) started_ = false;
+    out.terminated = task_->terminated();
+    out.truncated = !out.terminated && steps_ >= kControlStepsPerEpisode;
+    if (out.terminated || out.truncated) started_ = false;
     return out;
   }
 

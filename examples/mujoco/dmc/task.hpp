@@ -24,6 +24,7 @@ struct TaskInfo {
   int obs_dim = 0;
   int action_dim = 0;
   int sub_steps = 1;       // physics steps per control step
+  bool terminates = false; // episodes can end in a terminal state (train with ModelConfig::episodic)
 };
 
 class Task {
@@ -45,6 +46,8 @@ class Task {
   virtual void observe(std::span<double> out) const = 0;
   // The reward of the state reached, in [0, 1]; reads the raw controls from data->ctrl.
   virtual double reward() const = 0;
+  // Whether the state reached is terminal (only tasks with info().terminates say so).
+  virtual bool terminated() const { return false; }
 
  protected:
   // qpos[joint] ~ U(range) for each listed limited joint.

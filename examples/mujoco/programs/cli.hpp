@@ -18,6 +18,9 @@ inline void add_train_options(CLI::App& app, TrainOptions& o, bool& list) {
   app.add_option("--steps", o.steps, "agent steps (each is 2 control steps)")->capture_default_str()->check(CLI::PositiveNumber);
   app.add_option("--seed", o.seed, "seed of the agent and the environment")->capture_default_str()->check(CLI::NonNegativeNumber);
   app.add_option("--preset", o.preset, "model size: cpu, small, 1m or 5m")->capture_default_str();
+  app.add_option("--recipe", o.recipe, "learning recipe: bmpc, tdmpc2, variant1, variant2, variant3, variant3_released")
+      ->capture_default_str();
+  app.add_flag("--episodic", o.episodic, "learn terminations (tasks that terminate turn it on by themselves)");
   app.add_option("--threads", o.threads, "planner threads")->capture_default_str()->check(CLI::Range(1, 256));
   app.add_option("--eval-every", o.eval_every, "steps between evaluations")->capture_default_str()->check(CLI::PositiveNumber);
   app.add_option("--eval-episodes", o.eval_episodes, "episodes per evaluation")->capture_default_str()->check(CLI::NonNegativeNumber);

@@ -3,6 +3,7 @@
 // instantiations (one per task size and model preset, each compiled in its own file).
 
 #include <bmpc/model/dims.hpp>
+#include <bmpc/model/recipe.hpp>
 
 #include <filesystem>
 #include <string>
@@ -13,6 +14,8 @@ namespace programs {
 struct TrainOptions {
   std::string task = "cartpole-swingup";
   std::string preset = "cpu";
+  std::string recipe = "bmpc";  // docs/recipes.md
+  bool episodic = false;        // learn terminations (on by itself for tasks that terminate)
   long steps = 100'000;
   long seed = 1;
   int threads = 2;
@@ -36,10 +39,11 @@ struct EvalOptions {
   long step = -1;  // the training step the file was written at (-1: not recorded)
 };
 
-// One compiled agent: sizes, preset name and entry points.
+// One compiled agent: sizes, preset name, the recipe whose shape it has, entry points.
 struct Instance {
   bmpc::Dims dims;
   const char* preset;
+  bmpc::Recipe shape;  // the representative recipe of its shape (bmpc, tdmpc2, variant1, variant3_released)
   const char* sizes;  // "latent 64, mlp 128, enc 64"
   int (*train)(const TrainOptions&);
   int (*evaluate)(const EvalOptions&);
@@ -47,8 +51,10 @@ struct Instance {
 
 // Every compiled instance (generated at configure time).
 const std::vector<Instance>& instances();
-// The instance for a task and preset; throws std::invalid_argument naming what exists.
-const Instance& find_instance(const std::string& task, const std::string& preset);
+// The recipe named `name`; throws std::invalid_argument listing the known ones.
+bmpc::Recipe recipe_named(const std::string& name);
+// The instance for a task, preset and recipe; throws std::invalid_argument naming what exists.
+const Instance& find_instance(const std::string& task, const std::string& preset, bmpc::Recipe recipe);
 // The instance of exactly these sizes (and of `preset` unless it is empty); throws
 // std::invalid_argument naming what exists.
 const Instance& find_instance(const bmpc::Dims& dims, const std::string& preset);

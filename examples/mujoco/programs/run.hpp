@@ -32,8 +32,11 @@ int train(const TrainOptions& o) {
   using Env = dmc::DmcEnv<Obs, Act>;
   Env train_env = dmc::make_dmc_env<Obs, Act>(o.task);
   Env eval_env = dmc::make_dmc_env<Obs, Act>(o.task);
+  const bmpc::Recipe recipe = recipe_named(o.recipe);
+  bmpc::AgentConfig config = bmpc::apply_recipe(agent_config(o.seed, o.seed_steps), recipe);
+  config.model.episodic = o.episodic || dmc::task_info(o.task).terminates;
   bmpc::ThreadPool pool(o.threads);
-  auto agent = std::make_unique<bmpc::Agent<D>>(agent_config(o.seed, o.seed_steps), o.steps, pool);
+  auto agent = std::make_unique<bmpc::Agent<D>>(config, o.steps, pool);
 
   bmpc::TrainerConfig run;
   run.task = o.task;
@@ -50,8 +53,9 @@ int train(const TrainOptions& o) {
   bmpc::Trainer trainer(*agent, train_env, eval_env, run);
   if (!o.resume.empty()) trainer.resume(o.resume);
 
-  std::printf("BMPC on %s (obs %d, action %d, preset %s: latent %d, mlp %d, enc %d), %ld steps, seed %ld, %d threads\n",
-              o.task.c_str(), Obs, Act, o.preset.c_str(), D.latent, D.mlp, D.enc, o.steps, o.seed, o.threads);
+  std::printf("%s on %s (obs %d, action %d, preset %s: latent %d, mlp %d, enc %d%s), %ld steps, seed %ld, %d threads\n",
+              o.recipe.c_str(), o.task.c_str(), Obs, Act, o.preset.c_str(), D.latent, D.mlp, D.enc,
+              config.model.episodic ? ", episodic" : "", o.steps, o.seed, o.threads);
   std::fflush(stdout);
   if (trainer.state().step >= o.steps) {
     std::printf("the checkpoint is at step %lld: this run of %ld steps is complete (raise --steps to continue)\n",

@@ -20,14 +20,18 @@ int main(int argc, char** argv) {
         const auto info = dmc::task_info(name);
         std::printf("%-18s obs %2d  action %d  presets:", name.c_str(), info.obs_dim, info.action_dim);
         for (const auto& i : programs::instances()) {
-          if (i.dims.obs == info.obs_dim && i.dims.action == info.action_dim) std::printf(" %s", i.preset);
+          if (i.dims.obs == info.obs_dim && i.dims.action == info.action_dim && i.shape == bmpc::Recipe::bmpc) {
+            std::printf(" %s", i.preset);
+          }
         }
         std::printf("\n");
       }
       return 0;
     }
-    const auto& instance = programs::find_instance(o.task, o.preset);
-    if (o.out.empty()) o.out = "out/" + o.task + "-" + o.preset + "-s" + std::to_string(o.seed);
+    const auto& instance = programs::find_instance(o.task, o.preset, programs::recipe_named(o.recipe));
+    if (o.out.empty()) {
+      o.out = "out/" + o.task + "-" + o.preset + (o.recipe == "bmpc" ? "" : "-" + o.recipe) + "-s" + std::to_string(o.seed);
+    }
     return instance.train(o);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());

@@ -10,6 +10,7 @@ namespace dmc::tasks {
 std::unique_ptr<Task> pendulum_swingup(TaskInfo info);
 std::unique_ptr<Task> cartpole_balance(TaskInfo info);
 std::unique_ptr<Task> cartpole_swingup(TaskInfo info);
+std::unique_ptr<Task> cartpole_balance_episodic(TaskInfo info);
 std::unique_ptr<Task> acrobot_swingup(TaskInfo info);
 std::unique_ptr<Task> reacher_easy(TaskInfo info);
 std::unique_ptr<Task> reacher_hard(TaskInfo info);

@@ -19,6 +19,7 @@ const std::vector<Entry>& table() {
       {{"pendulum-swingup", "pendulum.xml", 3, 1, 1}, tasks::pendulum_swingup},
       {{"cartpole-balance", "cartpole.xml", 5, 1, 1}, tasks::cartpole_balance},
       {{"cartpole-swingup", "cartpole.xml", 5, 1, 1}, tasks::cartpole_swingup},
+      {{"cartpole-balance-episodic", "cartpole.xml", 5, 1, 1, true}, tasks::cartpole_balance_episodic},
       {{"acrobot-swingup", "acrobot.xml", 6, 1, 1}, tasks::acrobot_swingup},
       {{"reacher-easy", "reacher.xml", 6, 2, 1}, tasks::reacher_easy},
       {{"reacher-hard", "reacher.xml", 6, 2, 1}, tasks::reacher_hard},

@@ -167,8 +167,13 @@ class Agent {
     if (!keep_good_state()) restore_if_corrupt();
   }
 
-  /// One update on a sampled batch (docs/algorithm.md §3–§5). Pretraining: no policy
-  /// step and no reanalysis, and the reanalysis clock does not advance. A non-finite loss
+  /// Whether the plans' expert distributions are stored and reanalysed: only when some
+  /// policy imitates the planner (docs/recipes.md §2).
+  bool stores_plans() const noexcept { return learner_.imitates(); }
+
+  /// One update on a sampled batch (docs/algorithm.md §3–§5). Pretraining: no imitation
+  /// step (max-Q policies do step) and no reanalysis, and the reanalysis clock does not
+  /// advance. A non-finite loss
   /// or gradient skips the step (counted); if the weights themselves are not finite, the
   /// last good state is restored (counted in restored_weights()).
   UpdateInfo<float> update(UpdatePhase phase = UpdatePhase::training) {
@@ -176,11 +181,13 @@ class Agent {
     buffer_.sample(config_.planner.horizon, config_.batch_size, rng_, batch_, records_);
     if (!pretrain) {
       ++counters_[0];
-      if (config_.reanalyze_batch_size > 0 && counters_[0] % config_.reanalyze_interval == 0) reanalyze();
+      if (stores_plans() && config_.reanalyze_batch_size > 0 && counters_[0] % config_.reanalyze_interval == 0) {
+        reanalyze();
+      }
     }
     ++counters_[1];
     const UpdateInfo<float> info = learner_.update(batch_, phase);
-    if (info.skipped || (!pretrain && !info.policy_updated)) {
+    if (info.skipped || info.policy_skipped) {
       ++counters_[3];
       restore_if_corrupt();
     }
@@ -213,7 +220,7 @@ class Agent {
   /// naming the file and the reason.
   Staged check_sections(const io::CheckpointReader& in) const {
     in.require_layout(D, sizeof(float));
-    require_same_model(in, "config.agent", config_.model);
+    require_same_model(in, "config.agent", config_);
     io::check_state(in, *this);
     return Staged{Buffer::read_sections(in, buffer_.capacity())};
   }
@@ -226,17 +233,21 @@ class Agent {
     keep_good_state();
   }
 
-  /// Throws CheckpointError unless the model settings stored in section `section` of
-  /// `in` equal `expected` (the first differing line is named).
+  /// Throws CheckpointError unless the recipe and the model settings stored in section
+  /// `section` of `in` equal `expected`'s (the first differing line is named).
   static void require_same_model(const io::CheckpointReader& in, std::string_view section,
-                                 const ModelConfig& expected) {
+                                 const AgentConfig& expected) {
     AgentConfig stored;
     try {
       io::config_from_text(in.section(section), stored, "section '" + std::string(section) + "'");
     } catch (const ConfigError& e) {
       in.fail(e.what());
     }
-    const std::string a = io::config_to_text(stored.model), b = io::config_to_text(expected);
+    if (stored.recipe != expected.recipe) {
+      in.fail(std::string("it was trained with the recipe ") + names(stored.recipe)[static_cast<int>(stored.recipe)] +
+              ", this agent runs " + names(expected.recipe)[static_cast<int>(expected.recipe)]);
+    }
+    const std::string a = io::config_to_text(stored.model), b = io::config_to_text(expected.model);
     if (a == b) return;
     std::size_t at = 0;
     while (at < a.size() && at < b.size() && a[at] == b[at]) ++at;

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string_view>
 #include <string>
@@ -412,10 +413,22 @@ class Trainer {
         ++stats.plans;
       }
       const auto res = env_.step(d->action);
+      if (res.terminated && !agent_.config().model.episodic) {
+        throw ConfigError("Trainer: the environment ended an episode in a terminal state at step " +
+                          std::to_string(state_.step) +
+                          ", but the model is not episodic: set ModelConfig::episodic (bmpc-train --episodic) so "
+                          "that the value does not bootstrap through terminations");
+      }
       // A non-finite result is not stored; the step and its update still count.
       const char* bad = non_finite(res);
       if (bad == nullptr) {
-        episode_.append(res.observation, d->action, static_cast<float>(res.reward), d->mean, d->std, d->value);
+        if (agent_.stores_plans()) {
+          episode_.append(res.observation, d->action, static_cast<float>(res.reward), d->mean, d->std, d->value,
+                          res.terminated);
+        } else {  // no policy imitates: nothing of the plan is stored (docs/recipes.md §3.8)
+          episode_.append(res.observation, d->action, static_cast<float>(res.reward), missing_, missing_,
+                          std::numeric_limits<float>::quiet_NaN(), res.terminated);
+        }
       }
       if (state_.step == seed_steps) {
         if (agent_.buffer().num_episodes() == 0) {
@@ -605,6 +618,7 @@ class Trainer {
   TrainerConfig config_;
   RunState state_;
   Episode<D.obs, D.action> episode_;
+  const ActionVector<D.action> missing_ = ActionVector<D.action>::Constant(std::numeric_limits<float>::quiet_NaN());
   std::vector<double> train_returns_;
   EvalResult last_mpc_eval_, last_policy_eval_;
   bool have_eval_ = false;

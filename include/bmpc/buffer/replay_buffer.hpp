@@ -24,10 +24,11 @@
 namespace bmpc {
 
 /// \brief One finished episode of T steps as T + 1 records: record 0 holds the reset
-/// observation (action, reward and expert NaN); record i > 0 holds the observation
-/// after step i, the action taken and reward received at step i, and the plan's
-/// (mean a*, std σ₀, value G*) computed at the previous observation (NaN for random
-/// actions).
+/// observation (action, reward, termination flag and expert NaN); record i > 0 holds
+/// the observation after step i, the action taken, the reward received and whether the
+/// episode terminated at step i (only the last record may), and the plan's (mean a*,
+/// std σ₀, value G*) computed at the previous observation (NaN for random actions or
+/// when no plan is stored).
 /// \tparam ObsDim observation size
 /// \tparam ActionDim action size
 template <int ObsDim, int ActionDim>
@@ -44,9 +45,11 @@ struct Episode {
   /// Reward received at each step: 1 × records.
   /// \var expert_value
   /// The plan's value G*: 1 × records.
+  /// \var terminated
+  /// 1 when the step ended the episode in a terminal state, else 0: 1 × records.
   nn::Batch<float, ObsDim> obs;
   nn::Batch<float, ActionDim> action, expert_mean, expert_std;
-  nn::Batch<float, 1> reward, expert_value;
+  nn::Batch<float, 1> reward, expert_value, terminated;
 
   /// Records held: T + 1 after T steps, 0 before begin().
   nn::Index records() const noexcept { return obs.cols(); }
@@ -58,10 +61,10 @@ struct Episode {
     mark_missing(0);
   }
 
-  /// Appends the record of one step.
+  /// Appends the record of one step (`done`: it ended the episode in a terminal state).
   void append(const Eigen::Matrix<float, ObsDim, 1>& next_obs, const Eigen::Matrix<float, ActionDim, 1>& a,
               float r, const Eigen::Matrix<float, ActionDim, 1>& mean,
-              const Eigen::Matrix<float, ActionDim, 1>& std, float value) {
+              const Eigen::Matrix<float, ActionDim, 1>& std, float value, bool done = false) {
     const nn::Index i = records();
     if (i == 0) throw Error("Episode::append: call begin() first");
     resize(i + 1);
@@ -71,6 +74,7 @@ struct Episode {
     expert_mean.col(i) = mean;
     expert_std.col(i) = std;
     expert_value(0, i) = value;
+    terminated(0, i) = done ? 1.0f : 0.0f;
   }
 
   /// Removes every record; begin() starts the next episode.
@@ -84,6 +88,7 @@ struct Episode {
     expert_std.conservativeResize(ActionDim, n);
     reward.conservativeResize(1, n);
     expert_value.conservativeResize(1, n);
+    terminated.conservativeResize(1, n);
   }
   void mark_missing(nn::Index i) {
     constexpr float nan = std::numeric_limits<float>::quiet_NaN();
@@ -92,6 +97,7 @@ struct Episode {
     expert_std.col(i).setConstant(nan);
     reward(0, i) = nan;
     expert_value(0, i) = nan;
+    terminated(0, i) = nan;
   }
 };
 
@@ -121,6 +127,7 @@ class ReplayBuffer {
     std_.setZero(ActionDim, capacity);
     reward_.setZero(1, capacity);
     value_.setZero(1, capacity);
+    terminated_.setZero(1, capacity);
   }
 
   /// Records the ring can hold.
@@ -154,6 +161,7 @@ class ReplayBuffer {
       std_.col(r) = episode.expert_std.col(i);
       reward_(0, r) = episode.reward(0, i);
       value_(0, r) = episode.expert_value(0, i);
+      terminated_(0, r) = episode.terminated(0, i);
     }
     episodes_.push_back(Span{head_, n, next_id_++});
     head_ = (head_ + n) % capacity_;
@@ -161,8 +169,8 @@ class ReplayBuffer {
   }
 
   /// Samples `batch.size` windows of H + 1 consecutive records, each inside one episode
-  /// (an episode drawn uniformly, then a uniform start): o_t from record t, a_t, r_t and
-  /// the expert (μᴱ, σᴱ)_t from record t + 1; missing experts read as N(0, 1). Writes
+  /// (an episode drawn uniformly, then a uniform start): o_t from record t, a_t, r_t,
+  /// d_t and the expert (μᴱ, σᴱ)_t from record t + 1; missing experts read as N(0, 1). Writes
   /// the ring position of every record used to `records` ((H + 1) × size).
   template <Dims D>
   void sample(int horizon, Index size, Rng& rng, TrainingBatch<D, float>& batch,
@@ -188,6 +196,7 @@ class ReplayBuffer {
         const Index j = t * size + b;
         batch.action.col(j) = action_.col(r);
         batch.reward(0, j) = reward_(0, r);
+        batch.terminated(0, j) = terminated_(0, r);
         for (int i = 0; i < ActionDim; ++i) {
           const float m = mean_(i, r), s = std_(i, r);
           const bool missing = std::isnan(m) || std::isnan(s);
@@ -204,7 +213,8 @@ class ReplayBuffer {
     e.begin(obs_.col(span.start));
     for (Index i = 1; i < span.length; ++i) {
       const Index r = (span.start + i) % capacity_;
-      e.append(obs_.col(r), action_.col(r), reward_(0, r), mean_.col(r), std_.col(r), value_(0, r));
+      e.append(obs_.col(r), action_.col(r), reward_(0, r), mean_.col(r), std_.col(r), value_(0, r),
+               terminated_(0, r) == 1.0f);
     }
     return e;
   }
@@ -231,6 +241,8 @@ class ReplayBuffer {
   auto expert_std(Index r) const { return std_.col(r); }
   /// Expert value G* at ring position `r` (NaN when missing).
   float expert_value(Index r) const { return value_(0, r); }
+  /// Termination flag at ring position `r` (NaN for a reset record).
+  float terminated(Index r) const { return terminated_(0, r); }
 
   /// Visits the storage for serialisation: f(name, data, count, rows), data const for a
   /// const buffer.
@@ -279,9 +291,10 @@ class ReplayBuffer {
     if (stored_capacity < 2 || static_cast<std::size_t>(stored_capacity) != records) {
       in.fail("its replay buffer capacity is invalid");
     }
-    const std::pair<const char*, std::size_t> rows[] = {{"obs", ObsDim},         {"action", ActionDim},
+    const std::pair<const char*, std::size_t> rows[] = {{"obs", ObsDim},           {"action", ActionDim},
                                                         {"expert_mean", ActionDim}, {"expert_std", ActionDim},
-                                                        {"reward", 1},           {"expert_value", 1}};
+                                                        {"reward", 1},             {"expert_value", 1},
+                                                        {"terminated", 1}};
     for (const auto& [name, n] : rows) {
       if (in.size_of(std::string("buffer.") + name) != records * n * sizeof(float)) {
         in.fail(std::string("section 'buffer.") + name + "' does not hold the replay buffer's capacity");
@@ -357,8 +370,9 @@ class ReplayBuffer {
     episodes_ = s.episodes;
   }
   /// Why the stored records are unusable, or nullptr: every observation is finite, and
-  /// so are the actions and rewards of every step (reset records hold NaN there); an
-  /// expert is missing (NaN) or finite with a positive std.
+  /// so are the actions and rewards of every step (reset records hold NaN there); the
+  /// termination flags are 0 or 1, and 1 only on an episode's last record; an expert is
+  /// missing (NaN) or finite with a positive std.
   const char* invalid_records() const {
     for (const Span& e : episodes_) {
       for (Index i = 0; i < e.length; ++i) {
@@ -366,6 +380,10 @@ class ReplayBuffer {
         if (!obs_.col(r).allFinite()) return "an observation is not finite";
         if (i == 0) continue;
         if (!(action_.col(r).allFinite() && std::isfinite(reward_(0, r)))) return "an action or reward is not finite";
+        const float d = terminated_(0, r);
+        if (!(d == 0.0f || (d == 1.0f && i + 1 == e.length))) {
+          return "a termination flag is not 0 or 1, or marks a record before the episode's last";
+        }
         for (int k = 0; k < ActionDim; ++k) {
           const float m = mean_(k, r), s = std_(k, r);
           if (!(std::isnan(m) || std::isnan(s) || (std::isfinite(m) && std::isfinite(s) && s > 0))) {
@@ -387,6 +405,7 @@ class ReplayBuffer {
     f("expert_std", self.std_.data(), self.std_.size(), ActionDim);
     f("reward", self.reward_.data(), self.reward_.size(), 1);
     f("expert_value", self.value_.data(), self.value_.size(), 1);
+    f("terminated", self.terminated_.data(), self.terminated_.size(), 1);
   }
 
   Index capacity_;
@@ -396,7 +415,7 @@ class ReplayBuffer {
   std::deque<Span> episodes_;
   nn::Batch<float, ObsDim> obs_;
   nn::Batch<float, ActionDim> action_, mean_, std_;
-  nn::Batch<float, 1> reward_, value_;
+  nn::Batch<float, 1> reward_, value_, terminated_;
 };
 
 }  // namespace bmpc

@@ -82,8 +82,9 @@ struct FileHeader {
   }
   /// The sizes as a Dims.
   Dims sizes() const {
-    return Dims{.obs = dims[0], .action = dims[1], .latent = dims[2], .mlp = dims[3], .enc = dims[4],
-                .num_enc_layers = dims[5], .num_q = dims[6], .num_bins = dims[7], .simnorm_group = dims[8]};
+    std::array<int, Dims::field_count> f{};
+    for (std::size_t i = 0; i < f.size(); ++i) f[i] = dims[i];
+    return Dims::from_fields(f);
   }
   /// Scalar type and sizes as text, e.g. "float obs=4 action=1 …" (for error messages).
   std::string describe_layout() const {
@@ -182,7 +183,9 @@ class CheckpointReader {
     header_.kind = static_cast<FileKind>(kind);
     take(&header_.scalar_bytes, 4);
     take(&count, 4);
-    if (count != header_.dims.size()) fail("its header holds " + std::to_string(count) + " sizes, expected 9");
+    if (count != header_.dims.size()) {
+      fail("its header holds " + std::to_string(count) + " sizes, expected " + std::to_string(header_.dims.size()));
+    }
     for (auto& d : header_.dims) take(&d, 4);
     std::uint64_t size = 0;
     take(&size, 8);

@@ -75,6 +75,29 @@ S scaled_entropy(S log_prob, int action_dim) noexcept {
   return -log_prob * (a * log_prob) / (log_prob + static_cast<S>(entropy_ratio_epsilon));
 }
 
+/// \brief TD-MPC2's scaled entropy -lpc · (A · lpg) / (lpc + ε) from the corrected
+/// log-probability lpc and the Gaussian one lpg (docs/recipes.md §3.2; nothing detached).
+/// With lpc = lpg it is BMPC's scaled_entropy.
+template <typename S>
+S scaled_entropy(S log_prob_c, S log_prob_g, int action_dim) noexcept {
+  const S a = static_cast<S>(action_dim);
+  return -log_prob_c * (a * log_prob_g) / (log_prob_c + static_cast<S>(entropy_ratio_epsilon));
+}
+
+/// ∂ scaled_entropy(lpc, lpg) / ∂lpc = -A · lpg · ε / (lpc + ε)².
+template <typename S>
+S scaled_entropy_grad_c(S log_prob_c, S log_prob_g, int action_dim) noexcept {
+  const S eps = static_cast<S>(entropy_ratio_epsilon);
+  const S shifted = log_prob_c + eps;
+  return -static_cast<S>(action_dim) * log_prob_g * eps / (shifted * shifted);
+}
+
+/// ∂ scaled_entropy(lpc, lpg) / ∂lpg = -A · lpc / (lpc + ε).
+template <typename S>
+S scaled_entropy_grad_g(S log_prob_c, int action_dim) noexcept {
+  return -static_cast<S>(action_dim) * log_prob_c / (log_prob_c + static_cast<S>(entropy_ratio_epsilon));
+}
+
 /// ∂(scaled entropy)/∂ log σ_i = A · lp (lp + 2ε) / (lp + ε)², the same for every i,
 /// since ∂lp/∂ log σ_i = -1.
 template <typename S>

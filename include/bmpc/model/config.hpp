@@ -13,6 +13,7 @@
 
 #include "bmpc/error.hpp"
 #include "bmpc/math/gaussian.hpp"
+#include "bmpc/model/recipe.hpp"
 
 namespace bmpc {
 
@@ -31,18 +32,36 @@ enum class ValueInit {
 /// The names of ValueInit's values, in declaration order (configuration files).
 constexpr std::array<const char*, 2> names(ValueInit) { return {"spec", "reference"}; }
 
+/// \brief A policy's head: its form and its log-std bounds (docs/algorithm.md §1.3).
+struct PolicyHead {
+  HeadKind kind = HeadKind::bmpc;           ///< BMPC's clamped head or TD-MPC2's tanh-squashed one
+  LogStdBounds log_std{-3.0, 1.0};          ///< acting, TD target and policy loss
+  LogStdBounds explore_log_std{-2.0, 1.0};  ///< the policy's slots in reanalysis plans
+
+  /// The bounds of a sample: exploration bounds in reanalysis plans, else the acting ones.
+  const LogStdBounds& bounds(bool explore) const noexcept { return explore ? explore_log_std : log_std; }
+  /// Equal when every setting is.
+  friend bool operator==(const PolicyHead&, const PolicyHead&) = default;
+};
+
 /// \brief What the inference model's weights mean: the discount of its value, the
-/// two-hot support of rewards and values, and the policy head's log-std bounds. It
-/// travels with the weights (checkpoints and exported files) and is read by the
-/// planner and the learner alike, so each of these settings exists once.
+/// two-hot support of rewards and values, the policy heads, and whether it predicts
+/// terminations. It travels with the weights (checkpoints and exported files) and is
+/// read by the planner and the learner alike, so each of these settings exists once.
 struct ModelConfig {
   /// γ of the value function and of the planner's returns; -1: derived from the
   /// episode length by AgentConfig::resolved() (docs/algorithm.md §6.1).
   double discount = -1.0;
   double vmin = -10.0;  ///< lower end of the two-hot support, symlog space
   double vmax = 10.0;   ///< upper end of the two-hot support, symlog space
-  LogStdBounds log_std{-3.0, 1.0};          ///< acting, TD target and policy loss
-  LogStdBounds explore_log_std{-2.0, 1.0};  ///< the policy slots of reanalysis plans
+  PolicyHead policy;    ///< policy A: BMPC's head, log σ in [-3, 1], exploration [-2, 1]
+  PolicyHead policy_b;  ///< policy B (models with two policies: Variants 1 and 2)
+  /// A termination head, trained on the stored termination flags and used by the
+  /// planner and the value target (docs/algorithm.md §8): tasks that end in a terminal state.
+  bool episodic = false;
+
+  /// The head of policy `k` (0: A, 1: B).
+  const PolicyHead& head(int k) const noexcept { return k == 0 ? policy : policy_b; }
 
   /// Calls v.field(name, member, help) for every setting.
   template <typename V>
@@ -50,10 +69,17 @@ struct ModelConfig {
     v.field("discount", discount, "discount of the value and the planner's returns; -1: from the episode length");
     v.field("vmin", vmin, "lower end of the two-hot support (symlog space)");
     v.field("vmax", vmax, "upper end of the two-hot support (symlog space)");
-    v.field("log_std_min", log_std.lo, "least log-std of the policy (acting, TD target, loss)");
-    v.field("log_std_max", log_std.hi, "largest log-std of the policy");
-    v.field("explore_log_std_min", explore_log_std.lo, "least log-std of the policy in reanalysis plans");
-    v.field("explore_log_std_max", explore_log_std.hi, "largest log-std of the policy in reanalysis plans");
+    v.field("head", policy.kind, "policy head: bmpc (clamped) or tdmpc2 (tanh-squashed)");
+    v.field("log_std_min", policy.log_std.lo, "least log-std of the policy (acting, TD target, loss)");
+    v.field("log_std_max", policy.log_std.hi, "largest log-std of the policy");
+    v.field("explore_log_std_min", policy.explore_log_std.lo, "least log-std of the policy in reanalysis plans");
+    v.field("explore_log_std_max", policy.explore_log_std.hi, "largest log-std of the policy in reanalysis plans");
+    v.field("b_head", policy_b.kind, "head of the second policy (two-policy recipes)");
+    v.field("b_log_std_min", policy_b.log_std.lo, "least log-std of the second policy");
+    v.field("b_log_std_max", policy_b.log_std.hi, "largest log-std of the second policy");
+    v.field("b_explore_log_std_min", policy_b.explore_log_std.lo, "least log-std of the second policy in reanalysis");
+    v.field("b_explore_log_std_max", policy_b.explore_log_std.hi, "largest log-std of the second policy in reanalysis");
+    v.field("episodic", episodic, "learn and plan with terminations (tasks that end in a terminal state)");
   }
 
   /// Throws ConfigError naming the first value out of range.
@@ -64,8 +90,10 @@ struct ModelConfig {
     if (!(vmin < vmax) || !std::isfinite(vmin) || !std::isfinite(vmax)) {
       throw ConfigError("ModelConfig: need finite vmin < vmax");
     }
-    log_std.validate();
-    explore_log_std.validate();
+    for (const PolicyHead* h : {&policy, &policy_b}) {
+      h->log_std.validate();
+      h->explore_log_std.validate();
+    }
   }
 
   /// Equal when every setting is.
@@ -75,6 +103,7 @@ struct ModelConfig {
 /// \brief Hyperparameters of the model and policy update (docs/algorithm.md §3, §4).
 struct LearnerConfig {
   // Model learning (§3).
+  ValueTarget value_target = ValueTarget::model_based;  ///< (3b) for V; q_min or q_avg (3a) for Q
   int td_horizon = 1;              ///< N of the model-based TD target
   double rho = 0.5;                ///< temporal weight ρ^t
   double consistency_coef = 20.0;  ///< c_cons: weight of the consistency loss
@@ -89,7 +118,10 @@ struct LearnerConfig {
   double tau = 0.01;               ///< Polyak rate of the target value nets
   double value_dropout = 0.01;     ///< dropout of each value net's first layer (training only)
   ValueInit value_init = ValueInit::spec;  ///< how the value ensemble is initialised
-  // Policy imitation (§4).
+  double termination_coef = 1.0;   ///< weight of the termination loss (episodic models)
+  // Policy learning (§4).
+  PolicyObjective objective = PolicyObjective::imitation;    ///< how policy A learns
+  PolicyObjective b_objective = PolicyObjective::imitation;  ///< how policy B learns (two-policy models)
   double entropy_coef = 1e-4;      ///< weight of the scaled entropy in the policy loss
   double pi_lr = 3e-4;             ///< Adam learning rate of the policy
   double pi_adam_eps = 1e-5;       ///< Adam ε of the policy
@@ -99,6 +131,7 @@ struct LearnerConfig {
   /// Calls v.field(name, member, help) for every setting.
   template <typename V>
   void visit_fields(V&& v) {
+    v.field("value_target", value_target, "value target: model_based (V), q_min or q_avg (Q)");
     v.field("td_horizon", td_horizon, "imagined steps of the model-based TD target");
     v.field("rho", rho, "temporal weight rho^t of the losses");
     v.field("consistency_coef", consistency_coef, "weight of the latent consistency loss");
@@ -113,6 +146,9 @@ struct LearnerConfig {
     v.field("tau", tau, "Polyak rate of the target value ensemble");
     v.field("value_dropout", value_dropout, "dropout of each value net's first layer");
     v.field("value_init", value_init, "initialisation of the value ensemble: spec or reference");
+    v.field("termination_coef", termination_coef, "weight of the termination loss (episodic models)");
+    v.field("objective", objective, "how the policy learns: imitation or max_q");
+    v.field("b_objective", b_objective, "how the second policy learns (two-policy recipes)");
     v.field("entropy_coef", entropy_coef, "weight of the scaled entropy in the policy loss");
     v.field("pi_lr", pi_lr, "Adam learning rate of the policy");
     v.field("pi_adam_eps", pi_adam_eps, "Adam epsilon of the policy");
@@ -134,6 +170,7 @@ struct LearnerConfig {
     non_negative(consistency_coef, "consistency_coef");
     non_negative(reward_coef, "reward_coef");
     non_negative(value_coef, "value_coef");
+    non_negative(termination_coef, "termination_coef");
     non_negative(entropy_coef, "entropy_coef");
     non_negative(lr, "lr");
     non_negative(pi_lr, "pi_lr");

@@ -1,9 +1,12 @@
 #pragma once
 /// \file
-/// \brief `Learner<D, S>`: what trains an inference Model (docs/algorithm.md §3, §4):
-/// gradients, the Adam states, the Polyak target of the value ensemble, the running
-/// scale, the learner's random stream, the tapes and trace of the last update, and
-/// the update steps, each public so that tests can compare every intermediate.
+/// \brief `Learner<D, S>`: what trains an inference Model (docs/algorithm.md §3, §4,
+/// docs/recipes.md): gradients, the Adam states, the Polyak target of the value
+/// ensemble, one running scale per policy, the learner's random stream, the tapes and
+/// trace of the last update, and the update steps, each public so that tests can
+/// compare every intermediate. One class serves every recipe: a V or Q ensemble (from
+/// the Dims), the model-based or Q-iteration value target, imitation or max-Q policies,
+/// and the termination head of episodic models.
 
 #include <Eigen/Core>
 #include <array>
@@ -25,17 +28,19 @@
 
 namespace bmpc {
 
-/// Fixed policy noise for one update (tests and reference comparisons): `td` is the
-/// TD target's ε, `policy` the policy step's (action × H · size each); null entries are
+/// Fixed randomness for one update (tests and reference comparisons); null entries are
 /// drawn from the learner's generator.
 template <int ActionDim, typename S>
 struct UpdateNoise {
-  const nn::Batch<S, ActionDim>* td = nullptr;      ///< ε of the TD target's policy sample
-  const nn::Batch<S, ActionDim>* policy = nullptr;  ///< ε of the policy step's log-probability
+  const nn::Batch<S, ActionDim>* td = nullptr;        ///< ε of the value target's policy sample (H · size columns)
+  const nn::Batch<S, ActionDim>* policy = nullptr;    ///< ε of policy A's step (H, or H + 1 for max-Q, · size)
+  const nn::Batch<S, ActionDim>* policy_b = nullptr;  ///< ε of policy B's step
+  const MemberPair* pair_td = nullptr;                ///< the target members of a Q-iteration target
+  const MemberPair* pair_pi = nullptr;                ///< the online members of a max-Q policy step
 };
 
 /// \brief Trains a Model: owns it, its gradients and optimiser states, the target
-/// value ensemble and the running scale.
+/// value ensemble and the running scales.
 ///
 /// The model arena's gradient shares its layout (encoder | dynamics | reward | values),
 /// so the gradient norm, the clip and the two Adam groups (encoder at lr × 0.3, the
@@ -51,10 +56,11 @@ class Learner {
   using Encoder = typename ModelType::Encoder;          ///< obs → latent
   using Dynamics = typename ModelType::Dynamics;        ///< [z, a] → next latent
   using Reward = typename ModelType::Reward;            ///< [z, a] → reward logits
-  using Value = typename ModelType::Value;              ///< z → value logits
+  using Value = typename ModelType::Value;              ///< z or [z, a] → value logits
   using Policy = typename ModelType::Policy;            ///< z → (μ_raw, s_raw)
+  using Termination = typename ModelType::Termination;  ///< z → termination logit
   using Workspace = typename ModelType::Workspace;      ///< inference scratch
-  using Noise = UpdateNoise<D.action, S>;               ///< fixed update noise
+  using Noise = UpdateNoise<D.action, S>;               ///< fixed update randomness
   /// A batch of `Rows` features × samples.
   template <int Rows>
   using Batch = nn::Batch<S, Rows>;
@@ -62,28 +68,71 @@ class Learner {
   template <int Rows>
   using ConstRef = nn::ConstBatchRef<S, Rows>;
 
-  static constexpr int action_dim = D.action;   ///< action size
-  static constexpr int latent_dim = D.latent;   ///< latent size
-  static constexpr int num_q = D.num_q;         ///< value-ensemble size
-  static constexpr int num_bins = D.num_bins;   ///< two-hot support points
-  static constexpr int za_dim = ModelType::za_dim;  ///< rows of [z; a]
+  static constexpr int action_dim = D.action;              ///< action size
+  static constexpr int latent_dim = D.latent;              ///< latent size
+  static constexpr int num_q = D.num_q;                    ///< value-ensemble size
+  static constexpr int num_bins = D.num_bins;              ///< two-hot support points
+  static constexpr int num_policies = D.num_policies;      ///< policies trained
+  static constexpr bool q_value = ModelType::q_value;      ///< a Q(z, a) ensemble
+  static constexpr int za_dim = ModelType::za_dim;         ///< rows of [z; a]
+  static constexpr int value_input_dim = ModelType::value_input_dim;  ///< rows of a value member's input
   static constexpr Index model_param_count = ModelType::model_param_count;    ///< scalars of the model arena
-  static constexpr Index policy_param_count = ModelType::policy_param_count;  ///< scalars of the policy arena
+  static constexpr Index policy_param_count = ModelType::policy_param_count;  ///< scalars of a policy arena
 
-  /// Everything one update computed, kept for inspection (time-major columns).
-  struct Trace {
-    // TD target (no gradient). With td_horizon N > 1, the policy and reward-logit
+  /// What one policy step computed (time-major columns).
+  struct PolicyTrace {
+    /// \var pi_mean
+    /// Policy mean tanh(μ_raw): action × steps · size.
+    /// \var pi_log_std
+    /// Policy log σ, squashed into the head's acting bounds.
+    /// \var pi_std
+    /// Policy σ.
+    /// \var kl_per_dim
+    /// KL(π ‖ expert) of each action dimension (imitation).
+    /// \var pi_action
+    /// The sampled action (max-Q): tanh(u) for TD-MPC2's head.
+    /// \var pi_u
+    /// μ_raw + σ ε, the pre-squash sample (max-Q).
+    /// \var pi_eps
+    /// The step's standard-normal noise ε.
+    Batch<action_dim> pi_mean, pi_log_std, pi_std, kl_per_dim, pi_action, pi_u, pi_eps;
+    /// \var log_prob
+    /// Gaussian log-density of the sample: 1 × steps · size.
+    /// \var log_prob_c
+    /// log_prob with TD-MPC2's tanh correction (equal to log_prob for BMPC's head).
+    /// \var scaled_entropy
+    /// Scaled entropy of the sample (see bmpc::scaled_entropy).
+    /// \var kl
+    /// KL(π ‖ expert) averaged over action dimensions (imitation).
+    /// \var q
+    /// The pair's average Q at (z_t, a_t) (max-Q).
+    Batch<1> log_prob, log_prob_c, scaled_entropy, kl, q;
+    /// Unweighted loss of each step: mean_b (KL / S - c · scaled_entropy), or
+    /// mean_b -(c · scaled_entropy + Q / S) for max-Q.
+    std::vector<S> policy_per_step;
+    /// The running scale's last update (set when the step updates the scale).
+    typename RunningScale<S>::Step scale_step{};
+    /// The online members of a max-Q step.
+    MemberPair pair{0, 1};
+  };
+
+  /// Everything one update computed, kept for inspection (time-major columns). The
+  /// policy-step fields are policy A's; policy B's are in policy_trace(1).
+  struct Trace : PolicyTrace {
+    // Value target (no gradient). With td_horizon N > 1, the policy and reward-logit
     // entries hold the first imagined step, td_reward and td_next_z the last one.
     Batch<latent_dim> true_zs;         ///< ẑ_0..ẑ_H = encoder(o_t)
-    Batch<action_dim> td_policy_mean;  ///< tanh(μ_raw) at ẑ_t, t < H
-    Batch<action_dim> td_policy_std;   ///< σ at ẑ_t, log σ squashed into the acting bounds
-    Batch<action_dim> td_action;       ///< clamp(μ + σ ε, -1, 1)
-    Batch<num_bins> td_reward_logits;  ///< reward logits at (ẑ_t, a) of the first imagined step
-    Batch<1> td_reward;                ///< decoded r̂(ẑ_t, a)
-    Batch<latent_dim> td_next_z;       ///< dynamics(ẑ_t, a)
-    std::array<Batch<num_bins>, num_q> td_target_logits;        ///< each target member's logits at z_N
-    Eigen::Matrix<S, num_q, Eigen::Dynamic> td_target_members;  ///< each target member's value at z_N
-    Batch<1> td_target_value;          ///< mean of the target members used
+    Batch<action_dim> td_policy_mean;  ///< tanh(μ_raw) at ẑ_t (ẑ_{t+1} for Q-iteration)
+    Batch<action_dim> td_policy_std;   ///< σ there, log σ squashed into policy A's acting bounds
+    Batch<action_dim> td_action;       ///< the policy sample there
+    Batch<num_bins> td_reward_logits;  ///< reward logits at (ẑ_t, a) of the first imagined step (model-based)
+    Batch<1> td_reward;                ///< decoded r̂(ẑ_t, a) (model-based), or the observed r_t
+    Batch<latent_dim> td_next_z;       ///< dynamics(ẑ_t, a) (model-based)
+    Batch<1> td_alive;                 ///< 1 − the termination mask at the bootstrap (episodic), else 1
+    std::array<Batch<num_bins>, num_q> td_target_logits;        ///< each target member's logits
+    Eigen::Matrix<S, num_q, Eigen::Dynamic> td_target_members;  ///< each target member's value
+    Batch<1> td_target_value;          ///< the pair of target members, reduced
+    MemberPair td_pair{0, 1};          ///< that pair
     Batch<1> td_targets;               ///< y_t
     // Model step.
     Batch<latent_dim> zs;              ///< z_0 = encoder(o_0), z_{t+1} = dynamics(z_t, a_t)
@@ -91,56 +140,43 @@ class Learner {
     std::vector<S> consistency_per_step;  ///< unweighted latent MSE of each step t < H
     Batch<1> reward_ce;                ///< reward cross-entropy against r_t: 1 × H · size
     Eigen::Matrix<S, num_q, Eigen::Dynamic> value_ce;  ///< value cross-entropy of each member against y_t
-    // Policy step.
-    /// \var pi_mean
-    /// Policy mean tanh(μ_raw): action × H · size.
-    /// \var pi_log_std
-    /// Policy log σ, squashed into the acting bounds.
-    /// \var pi_std
-    /// Policy σ.
-    /// \var kl_per_dim
-    /// KL(π ‖ expert) of each action dimension.
-    Batch<action_dim> pi_mean, pi_log_std, pi_std, kl_per_dim;
-    /// \var log_prob
-    /// Gaussian log-density of the sample μ + σ ε: 1 × H · size.
-    /// \var scaled_entropy
-    /// Scaled entropy of log_prob (see bmpc::scaled_entropy).
-    /// \var kl
-    /// KL(π ‖ expert) averaged over action dimensions.
-    Batch<1> log_prob, scaled_entropy, kl;
-    /// Unweighted policy loss of each step t < H: mean_b (KL / S - entropy_coef · scaled_entropy).
-    std::vector<S> policy_per_step;
-    /// The running scale's last update (set when policy_forward updates the scale).
-    typename RunningScale<S>::Step scale_step{};
+    Batch<1> termination_logits;       ///< the termination head at z_{t+1} (episodic)
   };
 
   /// Validates both configurations (throws ConfigError), allocates every arena and
   /// initialises the model from a generator seeded with `seed`, which the learner
   /// then keeps (dropout, update noise).
   Learner(const ModelConfig& model_config, const LearnerConfig& config, std::uint64_t seed)
-      : config_((config.validate(), config)),
+      : config_((config.validate(), check_recipe(model_config, config), config)),
         model_(model_config),
-        scale_(typename RunningScale<S>::Options{.tau = config.scale_tau}),
         rng_(seed),
         grads_(nn::Arena<S>::Zero(model_param_count)),
-        policy_grads_(nn::Arena<S>::Zero(policy_param_count)),
+        termination_grads_(nn::Arena<S>::Zero(model_.termination_params().size())),
         target_value_(nn::Arena<S>::Zero(ModelType::value_param_count)),
         encoder_adam_(Encoder::param_count),
         rest_adam_(model_param_count - Encoder::param_count),
-        policy_adam_(policy_param_count) {
+        termination_adam_(model_.termination_params().size()) {
+    for (auto& p : policies_) {
+      p.grads = nn::Arena<S>::Zero(policy_param_count);
+      p.adam = nn::AdamState<S>(policy_param_count);
+      p.scale = RunningScale<S>(typename RunningScale<S>::Options{.tau = config_.scale_tau});
+    }
     value_train_.template layer<0>().set_dropout(config_.value_dropout);
     initialize();
   }
 
   /// Re-initialises every model parameter (docs/algorithm.md §1.4) and resets the
-  /// target, the optimisers and the running scale.
+  /// target, the optimisers and the running scales.
   void initialize() {
     model_.initialize(rng_, config_.value_init);
     target_value_ = model_.model_params().segment(ModelType::value_offset, ModelType::value_param_count);
     encoder_adam_.reset();
     rest_adam_.reset();
-    policy_adam_.reset();
-    scale_.set_value(static_cast<S>(scale_.options().initial));
+    termination_adam_.reset();
+    for (auto& p : policies_) {
+      p.adam.reset();
+      p.scale.set_value(static_cast<S>(p.scale.options().initial));
+    }
   }
 
   /// The model trained.
@@ -153,21 +189,36 @@ class Learner {
   Rng& rng() noexcept { return rng_; }
   /// What the last update computed.
   const Trace& trace() const noexcept { return trace_; }
+  /// What the last step of policy `k` computed (policy A's is also in trace()).
+  const PolicyTrace& policy_trace(int k) const noexcept {
+    return k == 0 ? static_cast<const PolicyTrace&>(trace_) : policy_b_trace_;
+  }
   /// Reward logits of the last model_forward at (z_t, a_t), t < H.
   const Batch<num_bins>& reward_logits() const noexcept { return tapes_.reward.output(); }
-  /// Value logits of member q in the last model_forward at z_t, t < H.
+  /// Value logits of member q in the last model_forward at z_t (or [z_t, a_t]), t < H.
   const Batch<num_bins>& value_logits(int q) const noexcept { return tapes_.value[q].output(); }
-  /// Policy outputs (μ_raw; s_raw) of the last policy_forward.
-  const Batch<2 * D.action>& policy_outputs() const noexcept { return tapes_.policy.output(); }
-  /// The running scale S of the policy's KL term.
-  RunningScale<S>& scale() noexcept { return scale_; }
-  /// The running scale S of the policy's KL term.
-  const RunningScale<S>& scale() const noexcept { return scale_; }
+  /// Outputs (μ_raw; s_raw) of policy `k`'s last step.
+  const Batch<2 * D.action>& policy_outputs(int k = 0) const noexcept { return state(k).tape.output(); }
+  /// The running scale of policy `k`'s loss (KL for imitation, Q for max-Q).
+  RunningScale<S>& scale(int k = 0) noexcept { return state(k).scale; }
+  /// The running scale of policy `k`'s loss.
+  const RunningScale<S>& scale(int k = 0) const noexcept { return state(k).scale; }
+  /// How policy `k` learns.
+  PolicyObjective objective(int k) const noexcept { return k == 0 ? config_.objective : config_.b_objective; }
+  /// Whether some policy imitates the planner: plans are then stored and reanalysed.
+  bool imitates() const noexcept {
+    for (int k = 0; k < num_policies; ++k) {
+      if (objective(k) == PolicyObjective::imitation) return true;
+    }
+    return false;
+  }
 
   /// Gradients of the model arena, same layout.
   nn::Arena<S>& model_grads() noexcept { return grads_; }
-  /// Gradients of the policy arena.
-  nn::Arena<S>& policy_grads() noexcept { return policy_grads_; }
+  /// Gradients of the termination head (empty unless episodic).
+  nn::Arena<S>& termination_grads() noexcept { return termination_grads_; }
+  /// Gradients of policy `k`'s arena.
+  nn::Arena<S>& policy_grads(int k = 0) noexcept { return state(k).grads; }
   /// The Polyak target of the value ensemble: num_q value blocks.
   nn::Arena<S>& target_value_params() noexcept { return target_value_; }
   /// The Polyak target of the value ensemble: num_q value blocks.
@@ -178,11 +229,11 @@ class Learner {
   nn::AdamState<S>& encoder_adam() noexcept { return encoder_adam_; }
   /// Adam state of the rest of the model arena (dynamics, reward, values).
   nn::AdamState<S>& rest_adam() noexcept { return rest_adam_; }
-  /// Adam state of the policy.
-  nn::AdamState<S>& policy_adam() noexcept { return policy_adam_; }
+  /// Adam state of policy `k`.
+  nn::AdamState<S>& policy_adam(int k = 0) noexcept { return state(k).adam; }
 
   /// The learner's own state (docs/design.md, "State"): target, optimiser states,
-  /// running scale and generator. The model's is visited through model().
+  /// running scales and generator. The model's is visited through model().
   template <typename V>
   void visit_state(V&& v) {
     visit_state_of(*this, v);
@@ -197,12 +248,7 @@ class Learner {
   /// as Model::for_each_tensor, then "target_value.q0.…" (grad nullptr).
   template <typename F>
   void for_each_tensor(F&& f) {
-    S* const params = model_.model_params().data();
-    model_.for_each_tensor([&](const std::string& name, const nn::TensorInfo& t, S* p) {
-      S* g = p >= params && p < params + model_param_count ? grads_.data() + (p - params)
-                                                           : policy_grads_.data() + (p - model_.policy_params().data());
-      f(name, t, p, g);
-    });
+    model_.for_each_tensor([&](const std::string& name, const nn::TensorInfo& t, S* p) { f(name, t, p, grad_of(p)); });
     for (int q = 0; q < num_q; ++q) {
       Value::for_each_tensor([&](const nn::TensorInfo& t) {
         f("target_value.q" + std::to_string(q) + "." + t.name, t,
@@ -211,58 +257,83 @@ class Learner {
     }
   }
 
-  /// Mean decoded value of the target ensemble (two members drawn with `rng` when num_q > 2).
-  void target_value(ConstRef<latent_dim> z, nn::BatchRef<S, 1> v, Workspace& ws, Rng& rng) const noexcept {
-    model_.ensemble_value(target_value_.data(), z, v, ws, rng);
+  /// The target ensemble's pair of members at `input` (z, or [z; a] for Q), reduced.
+  void target_value(ConstRef<value_input_dim> input, nn::BatchRef<S, 1> v, Workspace& ws, Rng& rng,
+                    Reduce reduce = Reduce::average) const noexcept {
+    model_.ensemble_value(target_value_.data(), input, v, ws, draw_pair(num_q, rng), reduce);
   }
 
   // ---------------------------------------------------------------- update
 
-  /// The full update on one batch (docs/algorithm.md §3.4): TD targets, model loss,
-  /// clip and Adam step; in the training phase the policy imitation step on the rollout
-  /// latents; then Polyak averaging of the target. `noise` may fix the policy noise. A
-  /// non-finite model loss or gradient skips the whole update and changes nothing; a
-  /// non-finite policy loss skips the policy step.
+  /// The full update on one batch (docs/algorithm.md §3.4, docs/recipes.md §4): value
+  /// targets, model loss, clip and Adam step; the policy steps (policy A's, then B's;
+  /// in pretraining only the max-Q ones) on the rollout latents; then Polyak averaging
+  /// of the target. `noise` may fix the randomness. A non-finite model loss or gradient
+  /// skips the whole update and changes nothing; a non-finite policy loss skips that
+  /// policy's step.
   UpdateInfo<S> update(const TrainingBatch<D, S>& batch, UpdatePhase phase = UpdatePhase::training,
                        Noise noise = {}) {
     check_batch(batch);
-    const Index n = Index{batch.horizon} * batch.size;
+    const Index b = batch.size;
+    const Index n = Index{batch.horizon} * b;
     UpdateInfo<S> info;
-    compute_td_targets(batch, noise.td != nullptr ? *noise.td : draw_noise(n));
+    compute_td_targets(batch, noise.td != nullptr ? *noise.td : draw_noise(n), noise.pair_td);
     info.model = model_forward(batch);
     model_backward(batch);
-    const S norm = nn::global_norm<S>({grads_});
+    const S norm = nn::global_norm<S>({grads_, termination_grads_});
     info.model_grad_norm = norm;
     if (!std::isfinite(info.model.total) || !std::isfinite(norm)) {
       info.skipped = true;
       return info;
     }
     apply_model_step();
-    if (phase == UpdatePhase::training) {
-      // The rollout latents z_0..z_{H-1} from before the model step, detached.
-      const S loss = policy_forward(trace_.zs.leftCols(n), batch.expert_mean, batch.expert_std,
-                                    noise.policy != nullptr ? *noise.policy : draw_noise(n), batch.size, true);
-      policy_backward(batch.expert_mean, batch.expert_std, batch.size);
-      const S pi_norm = nn::global_norm<S>({policy_grads_});
-      info.policy_loss = loss;
-      info.policy_grad_norm = pi_norm;
-      if (std::isfinite(loss) && std::isfinite(pi_norm)) {
-        apply_policy_step();
-        info.policy_updated = true;
+    for (int k = 0; k < num_policies; ++k) {
+      const bool imitation = objective(k) == PolicyObjective::imitation;
+      if (phase == UpdatePhase::pretraining && imitation) continue;
+      const auto* fixed = k == 0 ? noise.policy : noise.policy_b;
+      S loss = 0;
+      if (imitation) {
+        // The rollout latents z_0..z_{H-1} from before the model step, detached.
+        loss = policy_forward(trace_.zs.leftCols(n), batch.expert_mean, batch.expert_std,
+                              fixed != nullptr ? *fixed : draw_noise(n), b, true, k);
+        policy_backward(batch.expert_mean, batch.expert_std, b, k);
+      } else if constexpr (q_value) {  // check_recipe admits max-Q policies only with a Q ensemble
+        // All H + 1 rollout latents, detached, against the post-step Q (docs/recipes.md §3.4).
+        loss = q_policy_forward(trace_.zs, fixed != nullptr ? *fixed : draw_noise(n + b), b, true, noise.pair_pi, k);
+        q_policy_backward(b, k);
       }
-      info.policy_std = trace_.pi_std.mean();
-      info.policy_entropy = -trace_.log_prob.mean();
-      info.kl = trace_.kl.mean();
+      const S pi_norm = nn::global_norm<S>({state(k).grads});
+      const bool finite = std::isfinite(loss) && std::isfinite(pi_norm);
+      if (finite) apply_policy_step(k);
+      else info.policy_skipped = true;
+      const PolicyTrace& tr = policy_trace(k);
+      if (k == 0) {
+        info.policy_loss = loss;
+        info.policy_grad_norm = pi_norm;
+        info.policy_updated = finite;
+        info.policy_std = tr.pi_std.mean();
+        info.policy_entropy = -tr.log_prob_c.mean();
+        info.kl = imitation ? tr.kl.mean() : S(0);
+      } else {
+        info.policy_b_loss = loss;
+        info.policy_b_updated = finite;
+      }
     }
     update_target();
-    info.scale = scale_.value();
+    info.scale = state(0).scale.value();
     return info;
   }
 
-  /// Step 1 (docs/algorithm.md §3.1): y_t = Σ_{k<N} γ^k r̂_k + γ^N · mean V_target(z_N)
-  /// from each ẑ_t = encoder(o_t), t < H, along a rollout that samples π (acting
-  /// bounds); `eps` is the first step's noise. Writes trace().true_zs and td_targets.
-  void compute_td_targets(const TrainingBatch<D, S>& batch, const Batch<action_dim>& eps) {
+  /// \brief Step 1: the value targets y_t, t < H, without gradient (docs/algorithm.md
+  /// §3.1, docs/recipes.md §3.3), writing trace().true_zs = encoder(o_t) and td_targets.
+  ///
+  /// Model-based (V): y_t = Σ_{k<N} γ^k r̂_k + γ^N · mean V̄(z_N) along an imagined
+  /// rollout from ẑ_t that samples policy A (acting bounds); `eps` is the first step's
+  /// noise. Q-iteration: y_t = r_t + γ (1 − d_t) · reduce(Q̄_i, Q̄_j)(ẑ_{t+1}, a′) with a′
+  /// policy A's sample at ẑ_{t+1} (noise `eps`, column t · size + b) and one pair of
+  /// target members (`pair`, or drawn) for all t and b.
+  void compute_td_targets(const TrainingBatch<D, S>& batch, const Batch<action_dim>& eps,
+                          const MemberPair* pair = nullptr) {
     check_batch(batch);
     const Index b = batch.size;
     const Index n = Index{batch.horizon} * b;
@@ -273,42 +344,68 @@ class Learner {
     tr.true_zs.resize(latent_dim, (batch.horizon + 1) * b);
     model_.encode(batch.obs, tr.true_zs, ws);
 
+    const PolicyHead& head = model_.config().policy;
     tr.td_policy_mean.resize(action_dim, n);
     tr.td_policy_std.resize(action_dim, n);
     tr.td_action.resize(action_dim, n);
     tr.td_reward.resize(1, n);
-    tr.td_next_z.resize(latent_dim, n);
-    tr.td_targets.setZero(1, n);
-    rollout_z_ = tr.true_zs.leftCols(n);
-    rollout_a_.resize(action_dim, n);
-    const LogStdBounds& bounds = model_.config().log_std;
-    double discount = 1.0;
-    for (int k = 0; k < config_.td_horizon; ++k) {
-      const Batch<action_dim>& e = k == 0 ? eps : draw_noise(n);
-      nn::BatchRef<S, action_dim> mean_ref(tr.td_policy_mean), std_ref(tr.td_policy_std);
-      model_.sample_policy(rollout_z_, e, bounds, rollout_a_, ws, k == 0 ? &mean_ref : nullptr,
-                           k == 0 ? &std_ref : nullptr);
-      model_.reward(rollout_z_, rollout_a_, tr.td_reward, ws);
-      if (k == 0) {
-        tr.td_action = rollout_a_;
-        tr.td_reward_logits = ws.logits.leftCols(n);
-      }
-      tr.td_targets += static_cast<S>(discount) * tr.td_reward;
-      model_.next(rollout_z_, rollout_a_, tr.td_next_z, ws);
-      rollout_z_ = tr.td_next_z;
-      discount *= model_.discount();
-    }
+    tr.td_alive.setOnes(1, n);
     tr.td_target_value.resize(1, n);
     tr.td_target_members.resize(num_q, n);
     for (auto& logits : tr.td_target_logits) logits.resize(num_bins, n);
-    model_.ensemble_value(target_value_.data(), rollout_z_, tr.td_target_value, ws, rng_, &tr.td_target_logits,
-                          &tr.td_target_members);
-    tr.td_targets += static_cast<S>(discount) * tr.td_target_value;
+    nn::BatchRef<S, action_dim> mean_ref(tr.td_policy_mean), std_ref(tr.td_policy_std);
+    const S gamma = static_cast<S>(model_.discount());
+
+    if constexpr (q_value) {
+      // Q-iteration (3a): bootstrap from the next observation's encoding and the observed reward.
+      const auto z_next = tr.true_zs.middleCols(b, n);
+      model_.sample_policy(z_next, eps, head.kind, head.log_std, tr.td_action, ws, &mean_ref, &std_ref, 0);
+      tr.td_pair = pair != nullptr ? *pair : draw_pair(num_q, rng_);
+      const Reduce reduce = config_.value_target == ValueTarget::q_min ? Reduce::minimum : Reduce::average;
+      model_.ensemble_value(target_value_.data(), model_.concat(z_next, tr.td_action, ws), tr.td_target_value, ws,
+                            tr.td_pair, reduce, &tr.td_target_logits, &tr.td_target_members);
+      tr.td_reward = batch.reward;
+      if (model_.config().episodic) tr.td_alive = (S(1) - batch.terminated.array()).matrix();
+      tr.td_targets = (tr.td_reward.array() + gamma * tr.td_alive.array() * tr.td_target_value.array()).matrix();
+    } else {
+      // Model-based (3b): an imagined rollout through policy A, the learned reward and dynamics.
+      tr.td_next_z.resize(latent_dim, n);
+      tr.td_targets.setZero(1, n);
+      rollout_z_ = tr.true_zs.leftCols(n);
+      rollout_a_.resize(action_dim, n);
+      done_.resize(1, n);
+      double discount = 1.0;
+      for (int k = 0; k < config_.td_horizon; ++k) {
+        const Batch<action_dim>& e = k == 0 ? eps : draw_noise(n);
+        model_.sample_policy(rollout_z_, e, head.kind, head.log_std, rollout_a_, ws, k == 0 ? &mean_ref : nullptr,
+                             k == 0 ? &std_ref : nullptr, 0);
+        model_.reward(rollout_z_, rollout_a_, tr.td_reward, ws);
+        if (k == 0) {
+          tr.td_action = rollout_a_;
+          tr.td_reward_logits = ws.logits.leftCols(n);
+        }
+        if (model_.config().episodic) tr.td_reward.array() *= tr.td_alive.array();
+        tr.td_targets += static_cast<S>(discount) * tr.td_reward;
+        model_.next(rollout_z_, rollout_a_, tr.td_next_z, ws);
+        rollout_z_ = tr.td_next_z;
+        if (model_.config().episodic) {
+          // After a predicted termination of the imagined transition nothing more counts.
+          model_.termination(rollout_z_, done_, ws);
+          tr.td_alive.array() *= S(1) - done_.array();
+        }
+        discount *= model_.discount();
+      }
+      tr.td_pair = draw_pair(num_q, rng_);
+      model_.ensemble_value(target_value_.data(), rollout_z_, tr.td_target_value, ws, tr.td_pair, Reduce::average,
+                            &tr.td_target_logits, &tr.td_target_members);
+      if (model_.config().episodic) tr.td_target_value.array() *= tr.td_alive.array();
+      tr.td_targets += static_cast<S>(discount) * tr.td_target_value;
+    }
   }
 
   /// Step 2 (docs/algorithm.md §3.2): the latent rollout and the model losses (training
-  /// mode: value dropout active), against the targets of compute_td_targets. Keeps what
-  /// model_backward needs.
+  /// mode: value dropout active), against the targets of compute_td_targets; with an
+  /// episodic model also the termination loss. Keeps what model_backward needs.
   ModelLosses<S> model_forward(const TrainingBatch<D, S>& batch) {
     check_batch(batch);
     const int h = batch.horizon;
@@ -332,7 +429,11 @@ class Learner {
     const auto& reward_logits =
         model_.reward_net().forward_train(params + ModelType::reward_offset, tr.za, tapes_.reward, rng_);
     for (int q = 0; q < num_q; ++q) {
-      value_train_.forward_train(model_.value_params(q), tr.zs.leftCols(n), tapes_.value[q], rng_);
+      if constexpr (q_value) {
+        value_train_.forward_train(model_.value_params(q), tr.za, tapes_.value[q], rng_);
+      } else {
+        value_train_.forward_train(model_.value_params(q), tr.zs.leftCols(n), tapes_.value[q], rng_);
+      }
     }
 
     const TwoHot<num_bins>& two_hot = model_.two_hot();
@@ -371,10 +472,26 @@ class Learner {
     losses.total = static_cast<S>(config_.consistency_coef) * losses.consistency +
                    static_cast<S>(config_.reward_coef) * losses.reward +
                    static_cast<S>(config_.value_coef) * losses.value;
+    if (model_.config().episodic) {
+      // Binary cross-entropy with logits of the head at z_1..z_H against d_0..d_{H-1},
+      // averaged over H · B, no ρ weights (docs/algorithm.md §8).
+      tr.termination_logits = model_.termination_net().forward_train(
+          model_.termination_params().data(), tr.zs.middleCols(b, n), tapes_.termination, rng_);
+      d_termination_.resize(1, n);
+      S sum = 0;
+      for (Index j = 0; j < n; ++j) {
+        const S x = tr.termination_logits(0, j), d = batch.terminated(0, j);
+        sum += std::max(x, S(0)) - x * d + std::log1p(std::exp(-std::abs(x)));
+        d_termination_(0, j) = S(1) / (S(1) + std::exp(-x)) - d;
+      }
+      losses.termination = sum / static_cast<S>(n);
+      losses.total += static_cast<S>(config_.termination_coef) * losses.termination;
+    }
     return losses;
   }
 
-  /// Step 3: ∂total/∂θ of the last model_forward into model_grads() (zeroed first).
+  /// Step 3: ∂total/∂θ of the last model_forward into model_grads() (and
+  /// termination_grads()), zeroed first.
   void model_backward(const TrainingBatch<D, S>& batch) {
     const int h = batch.horizon;
     const Index b = batch.size;
@@ -382,6 +499,7 @@ class Learner {
     Trace& tr = trace_;
     const S* params = model_.model_params().data();
     grads_.setZero();
+    termination_grads_.setZero();
     dz_.setZero(latent_dim, (h + 1) * b);
     dza_.resize(za_dim, n);
 
@@ -400,11 +518,18 @@ class Learner {
     model_.reward_net().backward(params + ModelType::reward_offset, tapes_.reward, d_reward_logits_,
                                  grads_.data() + ModelType::reward_offset, dza_);
     dz_.leftCols(n) += dza_.topRows(latent_dim);
-    dz_value_.resize(latent_dim, n);
+    dz_value_.resize(value_input_dim, n);
     for (int q = 0; q < num_q; ++q) {
       const Index at = ModelType::value_offset + q * Value::param_count;
       value_train_.backward(params + at, tapes_.value[q], d_value_logits_[q], grads_.data() + at, dz_value_);
-      dz_.leftCols(n) += dz_value_;
+      dz_.leftCols(n) += dz_value_.topRows(latent_dim);  // the buffer actions of [z, a] are data
+    }
+    if (model_.config().episodic) {
+      d_termination_ *= static_cast<S>(config_.termination_coef / static_cast<double>(n));
+      dz_termination_.resize(latent_dim, n);
+      model_.termination_net().backward(model_.termination_params().data(), tapes_.termination, d_termination_,
+                                        termination_grads_.data(), dz_termination_);
+      dz_.middleCols(b, n) += dz_termination_;
     }
     dza_step_.resize(za_dim, b);
     for (int t = h - 1; t >= 0; --t) {
@@ -417,10 +542,11 @@ class Learner {
                               grads_.data() + ModelType::encoder_offset);
   }
 
-  /// Step 4 (docs/algorithm.md §3.3): global-norm clip of all model gradients, then
-  /// Adam (encoder lr × scale). Returns the norm before clipping.
+  /// Step 4 (docs/algorithm.md §3.3): global-norm clip of all model gradients (the
+  /// termination head's included), then Adam (encoder lr × scale). Returns the norm
+  /// before clipping.
   S apply_model_step() {
-    const S norm = nn::clip_grad_norm<S>({grads_}, static_cast<S>(config_.grad_clip_norm));
+    const S norm = nn::clip_grad_norm<S>({grads_, termination_grads_}, static_cast<S>(config_.grad_clip_norm));
     const nn::AdamConfig base{.lr = config_.lr, .beta1 = config_.adam_beta1, .beta2 = config_.adam_beta2,
                               .eps = config_.adam_eps};
     nn::AdamConfig encoder = base;
@@ -429,15 +555,19 @@ class Learner {
     auto& params = model_.model_params();
     nn::adam_step<S>(encoder, encoder_adam_, params.head(enc), grads_.head(enc));
     nn::adam_step<S>(base, rest_adam_, params.tail(model_param_count - enc), grads_.tail(model_param_count - enc));
+    if (model_.config().episodic) {
+      nn::adam_step<S>(base, termination_adam_, model_.termination_params(), termination_grads_);
+    }
     return norm;
   }
 
-  /// Step 5 (docs/algorithm.md §4): the imitation loss on latents `zs` (latent × H ·
-  /// size, detached) against the expert (NaN entries read as N(0, 1)), with policy noise
-  /// `eps`. With `update_scale`, the running scale first moves from the t = 0 KL values.
-  /// Returns mean_t ρ^t · mean_b (KL_t / S - entropy_coef · scaled_entropy_t).
+  /// Step 5, imitation (docs/algorithm.md §4): the loss of policy `k` on latents `zs`
+  /// (latent × H · size, detached) against the expert (NaN entries read as N(0, 1)),
+  /// with policy noise `eps`. With `update_scale`, the policy's running scale first
+  /// moves from the t = 0 KL values. Returns mean_t ρ^t · mean_b (KL_t / S −
+  /// entropy_coef · scaled_entropy_t).
   S policy_forward(ConstRef<latent_dim> zs, const Batch<action_dim>& expert_mean, const Batch<action_dim>& expert_std,
-                   const Batch<action_dim>& eps, Index batch_size, bool update_scale) {
+                   const Batch<action_dim>& eps, Index batch_size, bool update_scale, int k = 0) {
     const Index n = zs.cols();
     const Index b = batch_size;
     BMPC_ASSERT(b > 0 && n % b == 0, "policy_forward: columns must be whole steps");
@@ -445,24 +575,31 @@ class Learner {
     check_size("policy_forward: expert_mean columns", n, expert_mean.cols());
     check_size("policy_forward: expert_std columns", n, expert_std.cols());
     check_size("policy_forward: eps columns", n, eps.cols());
-    Trace& tr = trace_;
-    const auto& out = model_.policy_net().forward_train(model_.policy_params().data(), zs, tapes_.policy, rng_);
+    PolicyState& p = state(k);
+    PolicyTrace& tr = trace_of(k);
+    const PolicyHead& head = model_.config().head(k);
+    const auto& out = model_.policy_net().forward_train(model_.policy_params(k).data(), zs, p.tape, rng_);
+    tr.pi_eps = eps;
     tr.pi_mean.resize(action_dim, n);
     tr.pi_log_std.resize(action_dim, n);
     tr.pi_std.resize(action_dim, n);
     tr.kl_per_dim.resize(action_dim, n);
+    tr.pi_action.resize(action_dim, n);
     tr.log_prob.resize(1, n);
+    tr.log_prob_c.resize(1, n);
     tr.scaled_entropy.resize(1, n);
     tr.kl.resize(1, n);
-    const LogStdBounds& bounds = model_.config().log_std;
     for (Index j = 0; j < n; ++j) {
-      S lp = 0, kl = 0;
+      S lp = 0, correction = 0, kl = 0;
       for (int i = 0; i < action_dim; ++i) {
         const S mu = policy_head::mean(out(i, j));
-        const S log_std = bounds.squash(out(action_dim + i, j));
+        const S log_std = head.log_std.squash(out(action_dim + i, j));
+        const S sigma = std::exp(log_std);
         tr.pi_mean(i, j) = mu;
         tr.pi_log_std(i, j) = log_std;
-        tr.pi_std(i, j) = std::exp(log_std);
+        tr.pi_std(i, j) = sigma;
+        tr.pi_action(i, j) = policy_head::action(head.kind, out(i, j), sigma, eps(i, j));
+        if (head.kind == HeadKind::tdmpc2) correction += policy_head::tanh_correction(tr.pi_action(i, j));
         const S d = kl_normal(mu, log_std, expert_mu(expert_mean(i, j)), expert_sigma(expert_std(i, j)));
         tr.kl_per_dim(i, j) = d;
         kl += d;
@@ -470,10 +607,12 @@ class Learner {
       }
       tr.kl(0, j) = kl / static_cast<S>(action_dim);
       tr.log_prob(0, j) = lp;
-      tr.scaled_entropy(0, j) = scaled_entropy(lp, action_dim);
+      tr.log_prob_c(0, j) = lp + correction;
+      tr.scaled_entropy(0, j) = head.kind == HeadKind::bmpc ? scaled_entropy(lp, action_dim)
+                                                            : scaled_entropy(lp + correction, lp, action_dim);
     }
-    if (update_scale) tr.scale_step = scale_.update(tr.kl.data(), static_cast<std::size_t>(b));
-    const S scale = scale_.value();
+    if (update_scale) tr.scale_step = p.scale.update(tr.kl.data(), static_cast<std::size_t>(b));
+    const S scale = p.scale.value();
     const S entropy_coef = static_cast<S>(config_.entropy_coef);
     tr.policy_per_step.assign(static_cast<std::size_t>(h), S(0));
     S loss = 0;
@@ -489,45 +628,194 @@ class Learner {
     return loss / static_cast<S>(h);
   }
 
-  /// Step 6: ∂(policy loss)/∂θ_π of the last policy_forward into policy_grads().
-  void policy_backward(const Batch<action_dim>& expert_mean, const Batch<action_dim>& expert_std, Index batch_size) {
-    const Trace& tr = trace_;
-    const auto& out = tapes_.policy.output();
+  /// Step 6, imitation: ∂(policy loss)/∂θ of the last policy_forward of policy `k` into
+  /// policy_grads(k).
+  void policy_backward(const Batch<action_dim>& expert_mean, const Batch<action_dim>& expert_std, Index batch_size,
+                       int k = 0) {
+    PolicyState& p = state(k);
+    const PolicyTrace& tr = trace_of(k);
+    const PolicyHead& head = model_.config().head(k);
+    const auto& out = p.tape.output();
     const Index n = out.cols();
     const Index b = batch_size;
     const int h = static_cast<int>(n / b);
-    const S scale = scale_.value();
+    const S scale = p.scale.value();
     const S entropy_coef = static_cast<S>(config_.entropy_coef);
-    const LogStdBounds& bounds = model_.config().log_std;
-    d_policy_out_.resize(2 * action_dim, n);
+    p.d_out.resize(2 * action_dim, n);
     double weight = 1.0;
     for (int t = 0; t < h; ++t) {
       const S w = static_cast<S>(weight / (h * b));
       const S d_kl = w / (static_cast<S>(action_dim) * scale);  // ∂loss/∂KL_i
       const S d_entropy = -entropy_coef * w;                    // ∂loss/∂scaled_entropy
       for (Index j = t * b; j < (t + 1) * b; ++j) {
-        const S d_entropy_log_std = d_entropy * scaled_entropy_grad_log_std(tr.log_prob(0, j), action_dim);
         for (int i = 0; i < action_dim; ++i) {
           const S mu = tr.pi_mean(i, j);
           const S sigma_e = expert_sigma(expert_std(i, j));
           const S d_mu = d_kl * kl_normal_grad_mu(mu, expert_mu(expert_mean(i, j)), sigma_e);
-          const S d_log_std = d_kl * kl_normal_grad_log_std(tr.pi_log_std(i, j), sigma_e) + d_entropy_log_std;
-          d_policy_out_(i, j) = d_mu * policy_head::mean_derivative(mu);
-          d_policy_out_(action_dim + i, j) = d_log_std * bounds.squash_derivative(out(action_dim + i, j));
+          S d_mu_raw = d_mu * policy_head::mean_derivative(mu);
+          S d_log_std = d_kl * kl_normal_grad_log_std(tr.pi_log_std(i, j), sigma_e);
+          entropy_gradient(head.kind, tr, j, i, d_entropy, d_mu_raw, d_log_std);
+          p.d_out(i, j) = d_mu_raw;
+          p.d_out(action_dim + i, j) = d_log_std * head.log_std.squash_derivative(out(action_dim + i, j));
         }
       }
       weight *= config_.rho;
     }
-    policy_grads_.setZero();
-    model_.policy_net().backward(model_.policy_params().data(), tapes_.policy, d_policy_out_, policy_grads_.data());
+    p.grads.setZero();
+    model_.policy_net().backward(model_.policy_params(k).data(), p.tape, p.d_out, p.grads.data());
   }
 
-  /// Step 7: clip the policy gradient and take the policy's Adam step (eps 1e-5).
-  S apply_policy_step() {
-    const S norm = nn::clip_grad_norm<S>({policy_grads_}, static_cast<S>(config_.pi_grad_clip_norm));
+  /// \brief Step 5, max-Q (docs/recipes.md §3.4): the loss of policy `k` on latents `zs`
+  /// (latent × steps · size, detached; all H + 1 rollout latents) with noise `eps`:
+  /// a_t a policy sample at z_t, Q_t the average of one pair of online Q members (`pair`,
+  /// or drawn) in training mode (dropout active) at (z_t, a_t), with the current
+  /// parameters but no gradient into them. With `update_scale` the policy's running
+  /// scale first moves from the t = 0 values of Q. Returns (1/steps) Σ_t ρ^t · mean_b
+  /// −(entropy_coef · scaled_entropy_t + Q_t / S).
+  S q_policy_forward(ConstRef<latent_dim> zs, const Batch<action_dim>& eps, Index batch_size, bool update_scale,
+                     const MemberPair* pair = nullptr, int k = 0)
+    requires(q_value)
+  {
+    const Index n = zs.cols();
+    const Index b = batch_size;
+    BMPC_ASSERT(b > 0 && n % b == 0, "q_policy_forward: columns must be whole steps");
+    const int steps = static_cast<int>(n / b);
+    check_size("q_policy_forward: eps columns", n, eps.cols());
+    PolicyState& p = state(k);
+    PolicyTrace& tr = trace_of(k);
+    const PolicyHead& head = model_.config().head(k);
+    const auto& out = model_.policy_net().forward_train(model_.policy_params(k).data(), zs, p.tape, rng_);
+    tr.pi_eps = eps;
+    tr.pi_mean.resize(action_dim, n);
+    tr.pi_log_std.resize(action_dim, n);
+    tr.pi_std.resize(action_dim, n);
+    tr.pi_action.resize(action_dim, n);
+    tr.pi_u.resize(action_dim, n);
+    tr.log_prob.resize(1, n);
+    tr.log_prob_c.resize(1, n);
+    tr.scaled_entropy.resize(1, n);
+    for (Index j = 0; j < n; ++j) {
+      S lp = 0, correction = 0;
+      for (int i = 0; i < action_dim; ++i) {
+        const S log_std = head.log_std.squash(out(action_dim + i, j));
+        const S sigma = std::exp(log_std);
+        tr.pi_mean(i, j) = policy_head::mean(out(i, j));
+        tr.pi_log_std(i, j) = log_std;
+        tr.pi_std(i, j) = sigma;
+        tr.pi_u(i, j) = out(i, j) + sigma * eps(i, j);
+        tr.pi_action(i, j) = policy_head::action(head.kind, out(i, j), sigma, eps(i, j));
+        if (head.kind == HeadKind::tdmpc2) correction += policy_head::tanh_correction(tr.pi_action(i, j));
+        lp += policy_head::log_prob_term(eps(i, j), log_std);
+      }
+      tr.log_prob(0, j) = lp;
+      tr.log_prob_c(0, j) = lp + correction;
+      tr.scaled_entropy(0, j) = head.kind == HeadKind::bmpc ? scaled_entropy(lp, action_dim)
+                                                            : scaled_entropy(lp + correction, lp, action_dim);
+    }
+    // Q at (z_t, a_t) of the pair, in training mode, post-step parameters.
+    tr.pair = pair != nullptr ? *pair : draw_pair(num_q, rng_);
+    q_input_.resize(value_input_dim, n);
+    q_input_.topRows(latent_dim) = zs;
+    q_input_.bottomRows(action_dim) = tr.pi_action;
+    tr.q.setZero(1, n);
+    q_members_.resize(2, n);
+    for (int m = 0; m < 2; ++m) {
+      const auto& logits = value_train_.forward_train(model_.value_params(tr.pair[m]), q_input_, q_tapes_[m], rng_);
+      model_.two_hot().decode_batch(logits, q_members_.row(m));
+    }
+    tr.q = S(0.5) * (q_members_.row(0) + q_members_.row(1));
+    if (update_scale) tr.scale_step = p.scale.update(tr.q.data(), static_cast<std::size_t>(b));
+    const S scale = p.scale.value();
+    const S entropy_coef = static_cast<S>(config_.entropy_coef);
+    tr.policy_per_step.assign(static_cast<std::size_t>(steps), S(0));
+    S loss = 0;
+    double weight = 1.0;
+    for (int t = 0; t < steps; ++t) {
+      S sum = 0;
+      for (Index j = t * b; j < (t + 1) * b; ++j) sum += -(entropy_coef * tr.scaled_entropy(0, j) + tr.q(0, j) / scale);
+      const S per_step = sum / static_cast<S>(b);
+      tr.policy_per_step[static_cast<std::size_t>(t)] = per_step;
+      loss += static_cast<S>(weight) * per_step;
+      weight *= config_.rho;
+    }
+    return loss / static_cast<S>(steps);
+  }
+
+  /// Step 6, max-Q: ∂(policy loss)/∂θ of the last q_policy_forward of policy `k` into
+  /// policy_grads(k). The gradient reaches the policy through the action and the scaled
+  /// entropy only; nothing reaches the Q ensemble or the world model.
+  void q_policy_backward(Index batch_size, int k = 0)
+    requires(q_value)
+  {
+    PolicyState& p = state(k);
+    const PolicyTrace& tr = trace_of(k);
+    const PolicyHead& head = model_.config().head(k);
+    const auto& out = p.tape.output();
+    const Index n = out.cols();
+    const Index b = batch_size;
+    const int steps = static_cast<int>(n / b);
+    const S scale = p.scale.value();
+    const S entropy_coef = static_cast<S>(config_.entropy_coef);
+    // ∂loss/∂Q_t of each column, halved for each member of the pair.
+    d_q_logits_.resize(num_bins, n);
+    d_q_input_.setZero(value_input_dim, n);
+    q_scratch_grads_.resize(Value::param_count);
+    d_q_member_.resize(value_input_dim, n);
+    for (int m = 0; m < 2; ++m) {
+      const auto& logits = q_tapes_[m].output();
+      double weight = 1.0;
+      for (int t = 0; t < steps; ++t) {
+        const S d_q = -static_cast<S>(weight / (steps * b)) / scale;
+        for (Index j = t * b; j < (t + 1) * b; ++j) {
+          auto g = d_q_logits_.col(j);
+          model_.two_hot().decode_gradient(logits.col(j), g);
+          g *= S(0.5) * d_q;
+        }
+        weight *= config_.rho;
+      }
+      q_scratch_grads_.setZero();  // the detached view: parameter gradients are discarded
+      value_train_.backward(model_.value_params(tr.pair[m]), q_tapes_[m], d_q_logits_, q_scratch_grads_.data(),
+                            d_q_member_);
+      d_q_input_ += d_q_member_;
+    }
+    p.d_out.resize(2 * action_dim, n);
+    double weight = 1.0;
+    for (int t = 0; t < steps; ++t) {
+      const S d_entropy = -entropy_coef * static_cast<S>(weight / (steps * b));  // ∂loss/∂scaled_entropy
+      for (Index j = t * b; j < (t + 1) * b; ++j) {
+        for (int i = 0; i < action_dim; ++i) {
+          const S da = d_q_input_(latent_dim + i, j);
+          const S a = tr.pi_action(i, j), sigma = tr.pi_std(i, j), eps_i = tr.pi_eps(i, j);
+          S d_mu_raw = 0, d_log_std = 0;
+          if (head.kind == HeadKind::tdmpc2) {
+            const S du = da * (S(1) - a * a);  // a = tanh(u), u = μ_raw + σ ε
+            d_mu_raw = du;
+            d_log_std = du * sigma * eps_i;
+          } else {
+            const S m = tr.pi_mean(i, j), pre = m + sigma * eps_i;
+            const S inside = pre >= S(-1) && pre <= S(1) ? S(1) : S(0);  // the clamp's gradient
+            d_mu_raw = da * inside * policy_head::mean_derivative(m);
+            d_log_std = da * inside * sigma * eps_i;
+          }
+          entropy_gradient(head.kind, tr, j, i, d_entropy, d_mu_raw, d_log_std);
+          p.d_out(i, j) = d_mu_raw;
+          p.d_out(action_dim + i, j) = d_log_std * head.log_std.squash_derivative(out(action_dim + i, j));
+        }
+      }
+      weight *= config_.rho;
+    }
+    p.grads.setZero();
+    model_.policy_net().backward(model_.policy_params(k).data(), p.tape, p.d_out, p.grads.data());
+  }
+
+  /// Step 7: clip policy `k`'s gradient and take its Adam step (eps 1e-5). Returns the
+  /// norm before clipping.
+  S apply_policy_step(int k = 0) {
+    PolicyState& p = state(k);
+    const S norm = nn::clip_grad_norm<S>({p.grads}, static_cast<S>(config_.pi_grad_clip_norm));
     nn::adam_step<S>(nn::AdamConfig{.lr = config_.pi_lr, .beta1 = config_.adam_beta1, .beta2 = config_.adam_beta2,
                                     .eps = config_.pi_adam_eps},
-                     policy_adam_, model_.policy_params(), policy_grads_);
+                     p.adam, model_.policy_params(k), p.grads);
     return norm;
   }
 
@@ -538,14 +826,71 @@ class Learner {
                          static_cast<S>(config_.tau));
   }
 
+  /// Throws ConfigError when `config` does not fit these sizes and `model`: the value
+  /// target must match the value net (model-based for V, Q-iteration for Q), a max-Q
+  /// policy needs a Q ensemble, and Q-iteration has no TD horizon.
+  static void check_recipe(const ModelConfig& model, const LearnerConfig& config) {
+    (void)model;
+    auto fail = [](const std::string& what) { throw ConfigError("LearnerConfig: " + what); };
+    if (q_value && config.value_target == ValueTarget::model_based) {
+      fail("a Q(z, a) ensemble learns by Q-iteration: value_target must be q_min or q_avg");
+    }
+    if (!q_value && config.value_target != ValueTarget::model_based) {
+      fail("a V(z) ensemble learns the model-based target: value_target must be model_based");
+    }
+    if (config.value_target != ValueTarget::model_based && config.td_horizon != 1) {
+      fail("td_horizon applies to the model-based target only; keep it 1 for Q-iteration");
+    }
+    const PolicyObjective objectives[] = {config.objective, config.b_objective};
+    for (int k = 0; k < num_policies; ++k) {
+      if (!q_value && objectives[k] == PolicyObjective::max_q) {
+        fail("a max-Q policy needs a Q(z, a) ensemble (Dims::value = ValueInput::state_action)");
+      }
+    }
+  }
+
  private:
   struct Tapes {
     typename Encoder::Tape encoder;
     std::vector<typename Dynamics::Tape> dynamics;
     typename Reward::Tape reward;
     std::array<typename Value::Tape, num_q> value;
-    typename Policy::Tape policy;
+    typename Termination::Tape termination;
   };
+
+  // One policy's training state.
+  struct PolicyState {
+    nn::Arena<S> grads;
+    nn::AdamState<S> adam;
+    RunningScale<S> scale;
+    typename Policy::Tape tape;
+    Batch<2 * D.action> d_out;
+  };
+
+  PolicyState& state(int k) noexcept { return policies_[static_cast<std::size_t>(k)]; }
+  const PolicyState& state(int k) const noexcept { return policies_[static_cast<std::size_t>(k)]; }
+  PolicyTrace& trace_of(int k) noexcept { return k == 0 ? static_cast<PolicyTrace&>(trace_) : policy_b_trace_; }
+
+  // Adds the scaled entropy's gradient (weight `d_entropy`) to one action dimension's
+  // ∂/∂μ_raw and ∂/∂log σ: for BMPC's head A · lp (lp + 2ε)/(lp + ε)² on log σ; for
+  // TD-MPC2's the exact derivative of -lpc · A · lpg / (lpc + ε) through both
+  // log-probabilities (docs/recipes.md §3.2).
+  void entropy_gradient(HeadKind kind, const PolicyTrace& tr, Index j, int i, S d_entropy, S& d_mu_raw,
+                        S& d_log_std) const noexcept {
+    const S lpg = tr.log_prob(0, j);
+    if (kind == HeadKind::bmpc) {
+      d_log_std += d_entropy * scaled_entropy_grad_log_std(lpg, action_dim);
+      return;
+    }
+    const S lpc = tr.log_prob_c(0, j);
+    const S dc = d_entropy * scaled_entropy_grad_c(lpc, lpg, action_dim);
+    const S dg = d_entropy * scaled_entropy_grad_g(lpc, action_dim);
+    const S sigma = tr.pi_std(i, j), eps = tr.pi_eps(i, j);
+    const S c = policy_head::tanh_correction_derivative(tr.pi_action(i, j));  // ∂lpc/∂u_i
+    // lpg: ∂/∂log σ_i = -1. lpc = lpg + Σ correction(tanh(u)): ∂/∂log σ_i = -1 + c σ ε, ∂/∂μ_raw_i = c.
+    d_log_std += -dg + dc * (S(-1) + c * sigma * eps);
+    d_mu_raw += dc * c;
+  }
 
   template <typename Self, typename V>
   static void visit_state_of(Self& self, V& v) {
@@ -557,9 +902,28 @@ class Learner {
     };
     adam(self.encoder_adam_, "learner.adam.encoder.m", "learner.adam.encoder.v", "learner.adam.encoder.step");
     adam(self.rest_adam_, "learner.adam.rest.m", "learner.adam.rest.v", "learner.adam.rest.step");
-    adam(self.policy_adam_, "learner.adam.policy.m", "learner.adam.policy.v", "learner.adam.policy.step");
-    v.tensor("learner.scale", state::one(self.scale_.storage()), Check::positive, Kind::trainable);
+    if (self.model_.config().episodic) {
+      adam(self.termination_adam_, "learner.adam.termination.m", "learner.adam.termination.v",
+           "learner.adam.termination.step");
+    }
+    adam(self.policies_[0].adam, "learner.adam.policy.m", "learner.adam.policy.v", "learner.adam.policy.step");
+    v.tensor("learner.scale", state::one(self.policies_[0].scale.storage()), Check::positive, Kind::trainable);
+    if constexpr (num_policies == 2) {
+      adam(self.policies_[1].adam, "learner.adam.policy_b.m", "learner.adam.policy_b.v", "learner.adam.policy_b.step");
+      v.tensor("learner.scale_b", state::one(self.policies_[1].scale.storage()), Check::positive, Kind::trainable);
+    }
     v.generator("learner.rng", self.rng_);
+  }
+
+  // The gradient of the parameter at `p`, found by the arena that holds it.
+  S* grad_of(const S* p) noexcept {
+    auto inside = [p](const nn::Arena<S>& a) { return a.size() > 0 && p >= a.data() && p < a.data() + a.size(); };
+    if (inside(model_.model_params())) return grads_.data() + (p - model_.model_params().data());
+    if (inside(model_.termination_params())) return termination_grads_.data() + (p - model_.termination_params().data());
+    for (int k = 0; k < num_policies; ++k) {
+      if (inside(model_.policy_params(k))) return state(k).grads.data() + (p - model_.policy_params(k).data());
+    }
+    return nullptr;
   }
 
   static S expert_mu(S m) noexcept { return std::isnan(m) ? S(0) : m; }
@@ -580,6 +944,7 @@ class Learner {
     check_size("TrainingBatch.reward columns", n, batch.reward.cols());
     check_size("TrainingBatch.expert_mean columns", n, batch.expert_mean.cols());
     check_size("TrainingBatch.expert_std columns", n, batch.expert_std.cols());
+    if (model_.config().episodic) check_size("TrainingBatch.terminated columns", n, batch.terminated.cols());
   }
 
   void ensure_train_workspace(Index capacity) {
@@ -589,21 +954,26 @@ class Learner {
   LearnerConfig config_;
   ModelType model_;
   Value value_train_;  // the value net's structure with the training dropout
-  RunningScale<S> scale_;
   Rng rng_;
-  nn::Arena<S> grads_, policy_grads_, target_value_;
-  nn::AdamState<S> encoder_adam_, rest_adam_, policy_adam_;
+  nn::Arena<S> grads_, termination_grads_, target_value_;
+  nn::AdamState<S> encoder_adam_, rest_adam_, termination_adam_;
+  std::array<PolicyState, num_policies> policies_;
 
   // Training scratch (grows on the first update, then reused).
   Trace trace_;
+  PolicyTrace policy_b_trace_;
   Tapes tapes_;
   Workspace train_ws_;
   Batch<action_dim> noise_, rollout_a_;
-  Batch<latent_dim> rollout_z_, dz_, dz_value_;
+  Batch<latent_dim> rollout_z_, dz_, dz_termination_;
+  Batch<value_input_dim> dz_value_, q_input_, d_q_input_, d_q_member_;
   Batch<za_dim> dza_, dza_step_;
-  Batch<num_bins> d_reward_logits_;
+  Batch<num_bins> d_reward_logits_, d_q_logits_;
   std::array<Batch<num_bins>, num_q> d_value_logits_;
-  Batch<2 * D.action> d_policy_out_;
+  std::array<typename Value::Tape, 2> q_tapes_;
+  Eigen::Matrix<S, 2, Eigen::Dynamic> q_members_;
+  nn::Arena<S> q_scratch_grads_;
+  Batch<1> done_, d_termination_;
 };
 
 }  // namespace bmpc

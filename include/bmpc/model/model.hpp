@@ -1,9 +1,10 @@
 #pragma once
 /// \file
 /// \brief `Model<D, S>`: the inference model (docs/algorithm.md §1): encoder, dynamics,
-/// reward, value ensemble and policy prior, their parameters and the allocation-free
-/// inference calls. It satisfies PlanningModel, and it is what deployment loads; the
-/// learner (bmpc/model/learner.hpp) trains it.
+/// reward, value ensemble (V(z), or Q(z, a) for the Q-iteration recipes), one or two
+/// policies and, for episodic tasks, a termination head; their parameters and the
+/// allocation-free inference calls. It satisfies PlanningModel, and it is what
+/// deployment loads; the learner (bmpc/model/learner.hpp) trains it.
 
 #include <Eigen/Core>
 #include <array>
@@ -23,23 +24,43 @@
 
 namespace bmpc {
 
+/// Two distinct members of an ensemble, drawn together for one call (docs/algorithm.md §1.2).
+using MemberPair = std::array<int, 2>;
+
+/// How two members' values are combined.
+enum class Reduce {
+  average,  ///< (v_i + v_j) / 2
+  minimum,  ///< min(v_i, v_j)
+};
+
+/// Two distinct members of an ensemble of `n`, uniform over the pairs (no draw when n = 2).
+inline MemberPair draw_pair(int n, Rng& rng) noexcept {
+  if (n == 2) return {0, 1};
+  const int first = static_cast<int>(rng.below(static_cast<std::uint64_t>(n)));
+  int second = static_cast<int>(rng.below(static_cast<std::uint64_t>(n - 1)));
+  if (second >= first) ++second;
+  return {first, second};
+}
+
 /// \brief The inference model: parameters and inference calls, nothing for training.
 ///
-/// Parameters: one model arena, encoder | dynamics | reward | value_0 … value_{q-1},
-/// and a policy arena. Inference calls take a Workspace sized once and allocate nothing.
-/// \tparam D the sizes
+/// Parameters: one model arena, encoder | dynamics | reward | value_0 … value_{q-1};
+/// one arena per policy; a termination arena (empty unless the model is episodic).
+/// Inference calls take a Workspace sized once and allocate nothing.
+/// \tparam D the sizes (with the value input and the number of policies)
 /// \tparam S scalar type (float; double for the reference and gradient tests)
 template <Dims D, typename S = float>
 class Model {
  public:
-  using Scalar = S;                          ///< the scalar type
-  using Nets = Networks<D, S>;               ///< the network types
-  using Encoder = typename Nets::Encoder;    ///< obs → latent
-  using Dynamics = typename Nets::Dynamics;  ///< [z, a] → next latent
-  using Reward = typename Nets::Reward;      ///< [z, a] → reward logits
-  using Value = typename Nets::Value;        ///< z → value logits (one ensemble member)
-  using Policy = typename Nets::Policy;      ///< z → (μ_raw, s_raw)
-  using Index = nn::Index;                   ///< sizes and column indices
+  using Scalar = S;                                ///< the scalar type
+  using Nets = Networks<D, S>;                     ///< the network types
+  using Encoder = typename Nets::Encoder;          ///< obs → latent
+  using Dynamics = typename Nets::Dynamics;        ///< [z, a] → next latent
+  using Reward = typename Nets::Reward;            ///< [z, a] → reward logits
+  using Value = typename Nets::Value;              ///< z or [z, a] → value logits (one ensemble member)
+  using Policy = typename Nets::Policy;            ///< z → (μ_raw, s_raw)
+  using Termination = typename Nets::Termination;  ///< z → termination logit
+  using Index = nn::Index;                         ///< sizes and column indices
   /// A batch of `Rows` features × samples.
   template <int Rows>
   using Batch = nn::Batch<S, Rows>;
@@ -56,7 +77,10 @@ class Model {
   static constexpr int latent_dim = D.latent;         ///< latent size
   static constexpr int num_q = D.num_q;               ///< value-ensemble size
   static constexpr int num_bins = D.num_bins;         ///< two-hot support points
+  static constexpr int num_policies = D.num_policies; ///< network policies (1 or 2)
   static constexpr int za_dim = D.latent + D.action;  ///< rows of [z; a]
+  static constexpr bool q_value = D.value == ValueInput::state_action;  ///< a Q(z, a) ensemble
+  static constexpr int value_input_dim = D.value_input_dim();          ///< rows of a value member's input
 
   /// Start of the encoder's parameters in the model arena (in scalars).
   static constexpr Index encoder_offset = 0;
@@ -70,20 +94,22 @@ class Model {
   static constexpr Index value_param_count = Index{num_q} * Value::param_count;
   /// Scalars in the model arena.
   static constexpr Index model_param_count = value_offset + value_param_count;
-  /// Scalars in the policy arena.
+  /// Scalars in one policy arena.
   static constexpr Index policy_param_count = Policy::param_count;
 
   /// Scratch of the inference calls, for at most `capacity` samples per call.
   struct Workspace {
-    typename Encoder::Workspace encoder;    ///< encoder scratch
-    typename Dynamics::Workspace dynamics;  ///< dynamics scratch
-    typename Reward::Workspace reward;      ///< reward net scratch
-    typename Value::Workspace value;        ///< value net scratch (shared by the members)
-    typename Policy::Workspace policy;      ///< policy scratch
+    typename Encoder::Workspace encoder;          ///< encoder scratch
+    typename Dynamics::Workspace dynamics;        ///< dynamics scratch
+    typename Reward::Workspace reward;            ///< reward net scratch
+    typename Value::Workspace value;              ///< value net scratch (shared by the members)
+    typename Policy::Workspace policy;            ///< policy scratch
+    typename Termination::Workspace termination;  ///< termination head scratch
     Batch<za_dim> za;                       ///< [z; a]: za_dim × capacity
     Batch<num_bins> logits;                 ///< reward or value logits: num_bins × capacity
     Batch<2 * D.action> policy_out;         ///< (μ_raw; s_raw): 2 · action × capacity
     Batch<1> member;                        ///< one member's decoded value: 1 × capacity
+    Batch<1> other;                         ///< the pair's other member: 1 × capacity
     Index capacity = 0;                     ///< most samples (columns) per call
   };
 
@@ -93,10 +119,12 @@ class Model {
       : config_((config.validate(), config)),
         two_hot_(config.vmin, config.vmax),
         params_(nn::Arena<S>::Zero(model_param_count)),
-        policy_params_(nn::Arena<S>::Zero(policy_param_count)) {}
+        termination_params_(nn::Arena<S>::Zero(config.episodic ? Termination::param_count : 0)) {
+    for (auto& p : policy_params_) p = nn::Arena<S>::Zero(policy_param_count);
+  }
 
   /// Initialises every parameter as docs/algorithm.md §1.4 says, drawing from `rng`
-  /// (encoder, dynamics, reward, value members, policy, in that order).
+  /// (encoder, dynamics, reward, value members, the policies, the termination head).
   void initialize(Rng& rng, ValueInit value_init = ValueInit::spec) {
     encoder_.init(params_.data() + encoder_offset, rng);
     dynamics_.init(params_.data() + dynamics_offset, rng);
@@ -106,7 +134,8 @@ class Model {
                                         : nn::InitOptions{.scheme = nn::InitScheme::torch_default,
                                                           .last_layer = nn::LastLayer::zero_weight};
     for (int q = 0; q < num_q; ++q) value_.init(value_params(q), rng, options);
-    policy_.init(policy_params_.data(), rng);
+    for (auto& p : policy_params_) policy_.init(p.data(), rng);
+    if (config_.episodic) termination_.init(termination_params_.data(), rng);
   }
 
   /// The validated configuration.
@@ -120,10 +149,14 @@ class Model {
   nn::Arena<S>& model_params() noexcept { return params_; }
   /// The model arena: encoder | dynamics | reward | value_0 … value_{q-1}.
   const nn::Arena<S>& model_params() const noexcept { return params_; }
-  /// The policy arena.
-  nn::Arena<S>& policy_params() noexcept { return policy_params_; }
-  /// The policy arena.
-  const nn::Arena<S>& policy_params() const noexcept { return policy_params_; }
+  /// The arena of policy `k` (0: A, the default; 1: B).
+  nn::Arena<S>& policy_params(int k = 0) noexcept { return policy_params_[static_cast<std::size_t>(k)]; }
+  /// The arena of policy `k` (0: A, the default; 1: B).
+  const nn::Arena<S>& policy_params(int k = 0) const noexcept { return policy_params_[static_cast<std::size_t>(k)]; }
+  /// The termination head's arena (empty unless the model is episodic).
+  nn::Arena<S>& termination_params() noexcept { return termination_params_; }
+  /// The termination head's arena (empty unless the model is episodic).
+  const nn::Arena<S>& termination_params() const noexcept { return termination_params_; }
   /// Parameters of value member `q` (0 ≤ q < num_q) inside the model arena.
   S* value_params(int q) noexcept { return params_.data() + value_offset + q * Value::param_count; }
   /// Parameters of value member `q` (0 ≤ q < num_q) inside the model arena.
@@ -141,14 +174,17 @@ class Model {
   }
 
   /// Visits every parameter tensor: f(name, info, param), names
-  /// "encoder.layer0.linear.weight", "value.q1.layer2.linear.bias", "policy.…".
+  /// "encoder.layer0.linear.weight", "value.q1.layer2.linear.bias", "policy.…",
+  /// "policy_b.…", "termination.…".
   template <typename F>
   void for_each_tensor(F&& f) {
     visit<Encoder>(f, "encoder.", params_.data() + encoder_offset);
     visit<Dynamics>(f, "dynamics.", params_.data() + dynamics_offset);
     visit<Reward>(f, "reward.", params_.data() + reward_offset);
     for (int q = 0; q < num_q; ++q) visit<Value>(f, "value.q" + std::to_string(q) + ".", value_params(q));
-    visit<Policy>(f, "policy.", policy_params_.data());
+    visit<Policy>(f, "policy.", policy_params_[0].data());
+    if constexpr (num_policies == 2) visit<Policy>(f, "policy_b.", policy_params_[1].data());
+    if (config_.episodic) visit<Termination>(f, "termination.", termination_params_.data());
   }
 
   // ---------------------------------------------------------------- inference
@@ -162,10 +198,12 @@ class Model {
     ws.reward = reward_.make_workspace(capacity);
     ws.value = value_.make_workspace(capacity);
     ws.policy = policy_.make_workspace(capacity);
+    if (config_.episodic) ws.termination = termination_.make_workspace(capacity);
     ws.za.resize(za_dim, capacity);
     ws.logits.resize(num_bins, capacity);
     ws.policy_out.resize(2 * D.action, capacity);
     ws.member.resize(1, capacity);
+    ws.other.resize(1, capacity);
     return ws;
   }
 
@@ -190,66 +228,95 @@ class Model {
     two_hot_.decode_batch(logits, r);
   }
 
-  /// Mean decoded value of the ensemble in eval mode (two members drawn with `rng`
-  /// when num_q > 2).
-  BMPC_NONBLOCKING void value(ConstRef<latent_dim> z, Ref<1> v, Workspace& ws, Rng& rng) const noexcept {
-    ensemble_value(params_.data() + value_offset, z, v, ws, rng);
+  /// Mean decoded value of the V ensemble in eval mode (two members drawn with `rng`
+  /// when num_q > 2): the terminal value of a V model.
+  BMPC_NONBLOCKING void value(ConstRef<latent_dim> z, Ref<1> v, Workspace& ws, Rng& rng) const noexcept
+    requires(!q_value)
+  {
+    ensemble_value(params_.data() + value_offset, z, v, ws, draw_pair(num_q, rng), Reduce::average);
   }
 
-  /// \brief Mean decoded value of the ensemble whose members start at `members` (this
-  /// model's or a target copy of the same layout), two members drawn with `rng` when
-  /// num_q > 2; optionally every member's logits and decoded values.
-  BMPC_NONBLOCKING void ensemble_value(const S* members, ConstRef<latent_dim> z, Ref<1> v, Workspace& ws, Rng& rng,
+  /// Average decoded value of two Q members drawn with `rng`, in eval mode, at (z, a):
+  /// the terminal value of a Q model at a policy sample (docs/recipes.md §3.6).
+  BMPC_NONBLOCKING void action_value(ConstRef<latent_dim> z, ConstRef<action_dim> a, Ref<1> v, Workspace& ws,
+                                     Rng& rng) const noexcept
+    requires(q_value)
+  {
+    ensemble_value(params_.data() + value_offset, concat(z, a, ws), v, ws, draw_pair(num_q, rng), Reduce::average);
+  }
+
+  /// \brief The pair `pair` of the ensemble whose members start at `members` (this
+  /// model's or a target copy of the same layout), reduced by `reduce`, at `input`
+  /// (z for V, [z; a] for Q); optionally every member's logits and decoded values.
+  BMPC_NONBLOCKING void ensemble_value(const S* members, ConstRef<value_input_dim> input, Ref<1> v, Workspace& ws,
+                                       MemberPair pair, Reduce reduce,
                                        std::array<Batch<num_bins>, num_q>* logits_out = nullptr,
                                        Eigen::Matrix<S, num_q, Eigen::Dynamic>* members_out = nullptr) const
       noexcept {
-    const Index n = z.cols();
-    int first = 0, second = 1;
-    if constexpr (num_q > 2) {
-      first = static_cast<int>(rng.below(num_q));
-      second = static_cast<int>(rng.below(num_q - 1));
-      if (second >= first) ++second;
-    } else {
-      (void)rng;
-    }
-    v.setZero();
+    const Index n = input.cols();
+    const bool tracing = logits_out != nullptr || members_out != nullptr;
     auto logits = ws.logits.leftCols(n);
     auto member = ws.member.leftCols(n);
+    auto second = ws.other.leftCols(n);
     for (int q = 0; q < num_q; ++q) {
-      const bool used = q == first || q == second;
-      if (!used && logits_out == nullptr) continue;
-      value_.forward(members + q * Value::param_count, z, logits, ws.value);
+      if (q != pair[0] && q != pair[1] && !tracing) continue;
+      value_.forward(members + q * Value::param_count, input, logits, ws.value);
       two_hot_.decode_batch(logits, member);
       if (logits_out != nullptr) (*logits_out)[q] = logits;
       if (members_out != nullptr) members_out->row(q) = member;
-      if (used) v += member;
+      if (q == pair[0]) v = member;
+      if (q == pair[1]) second = member;
     }
-    v *= S(0.5);
+    if (reduce == Reduce::average) {
+      v = S(0.5) * (v + second);
+    } else {
+      v = v.cwiseMin(second);
+    }
   }
 
-  /// A policy sample (PlanningModel): the acting bounds, or the exploration bounds
-  /// when `query.explore` (docs/algorithm.md §1.3).
+  /// A policy sample (PlanningModel): policy `query.policy` with its head's acting
+  /// bounds, or its exploration bounds when `query.explore` (docs/algorithm.md §1.3).
   BMPC_NONBLOCKING void policy(ConstRef<latent_dim> z, ConstRef<action_dim> eps, PolicyQuery query,
                                Ref<action_dim> action, Workspace& ws) const noexcept {
-    sample_policy(z, eps, query.explore ? config_.explore_log_std : config_.log_std, action, ws);
+    const PolicyHead& head = config_.head(query.policy);
+    sample_policy(z, eps, head.kind, head.bounds(query.explore), action, ws, nullptr, nullptr, query.policy);
   }
 
-  /// Policy sample a = clamp(tanh(μ_raw) + σ ε, -1, 1) with log σ squashed into
-  /// `bounds`; optionally also the mean tanh(μ_raw) and σ. The outputs (μ_raw; s_raw)
-  /// stay in ws.policy_out.
+  /// Policy `k`'s sample with head `kind` and log σ squashed into `bounds`; optionally
+  /// also the mean tanh(μ_raw) and σ. The outputs (μ_raw; s_raw) stay in ws.policy_out.
+  BMPC_NONBLOCKING void sample_policy(ConstRef<latent_dim> z, ConstRef<action_dim> eps, HeadKind kind,
+                                      const LogStdBounds& bounds, Ref<action_dim> action, Workspace& ws,
+                                      Ref<action_dim>* mean = nullptr, Ref<action_dim>* std = nullptr,
+                                      int k = 0) const noexcept {
+    auto out = ws.policy_out.leftCols(z.cols());
+    policy_.forward(policy_params(k).data(), z, out, ws.policy);
+    policy_head::sample<action_dim>(kind, out, eps, bounds, action, mean, std);
+  }
+
+  /// BMPC-head sample of policy A with `bounds` (the golden reference's call).
   BMPC_NONBLOCKING void sample_policy(ConstRef<latent_dim> z, ConstRef<action_dim> eps, const LogStdBounds& bounds,
                                       Ref<action_dim> action, Workspace& ws, Ref<action_dim>* mean = nullptr,
                                       Ref<action_dim>* std = nullptr) const noexcept {
-    auto out = ws.policy_out.leftCols(z.cols());
-    policy_.forward(policy_params_.data(), z, out, ws.policy);
-    policy_head::sample<action_dim>(out, eps, bounds, action, mean, std);
+    sample_policy(z, eps, HeadKind::bmpc, bounds, action, ws, mean, std, 0);
   }
 
   /// The network policy's deterministic action tanh(μ_raw) (docs/algorithm.md §6.4).
-  BMPC_NONBLOCKING void policy_mean(ConstRef<latent_dim> z, Ref<action_dim> mean, Workspace& ws) const noexcept {
+  BMPC_NONBLOCKING void policy_mean(ConstRef<latent_dim> z, Ref<action_dim> mean, Workspace& ws, int k = 0) const
+      noexcept {
     auto out = ws.policy_out.leftCols(z.cols());
-    policy_.forward(policy_params_.data(), z, out, ws.policy);
+    policy_.forward(policy_params(k).data(), z, out, ws.policy);
     policy_head::mean_action<action_dim>(out, mean);
+  }
+
+  /// 1 where the termination head predicts a terminal state (logit > 0, i.e.
+  /// sigmoid > 0.5), else 0; all 0 for a model that is not episodic (docs/algorithm.md §8).
+  BMPC_NONBLOCKING void termination(ConstRef<latent_dim> z, Ref<1> done, Workspace& ws) const noexcept {
+    if (!config_.episodic) {
+      done.setZero();
+      return;
+    }
+    termination_.forward(termination_params_.data(), z, done, ws.termination);
+    done = (done.array() > S(0)).template cast<S>().matrix();
   }
 
   /// The network types' instances (structure only; no parameters inside).
@@ -262,6 +329,18 @@ class Model {
   const Value& value_net() const noexcept { return value_; }
   /// The policy network's structure.
   const Policy& policy_net() const noexcept { return policy_; }
+  /// The termination head's structure.
+  const Termination& termination_net() const noexcept { return termination_; }
+
+  /// [z; a] in the workspace's concatenation buffer.
+  auto concat(ConstRef<latent_dim> z, ConstRef<action_dim> a, Workspace& ws) const noexcept {
+    const Index n = z.cols();
+    BMPC_ASSERT(n <= ws.capacity, "Model: batch larger than the workspace");
+    auto za = ws.za.leftCols(n);
+    za.topRows(latent_dim) = z;
+    za.bottomRows(action_dim) = a;
+    return za;
+  }
 
  private:
   template <typename Self, typename V>
@@ -274,22 +353,18 @@ class Model {
     v.tensor("model.reward", state::span(p.segment(reward_offset, Reward::param_count)), Check::finite,
              Kind::trainable);
     v.tensor("model.value", state::span(p.segment(value_offset, value_param_count)), Check::finite, Kind::trainable);
-    v.tensor("model.policy", state::span(self.policy_params_), Check::finite, Kind::trainable);
+    v.tensor("model.policy", state::span(self.policy_params_[0]), Check::finite, Kind::trainable);
+    if constexpr (num_policies == 2) {
+      v.tensor("model.policy_b", state::span(self.policy_params_[1]), Check::finite, Kind::trainable);
+    }
+    if (self.config_.episodic) {
+      v.tensor("model.termination", state::span(self.termination_params_), Check::finite, Kind::trainable);
+    }
   }
 
   template <typename Net, typename F>
   static void visit(F& f, const std::string& prefix, S* params) {
     Net::for_each_tensor([&](const nn::TensorInfo& t) { f(prefix + t.name, t, params + t.offset); });
-  }
-
-  /// [z; a] in the workspace's concatenation buffer.
-  auto concat(ConstRef<latent_dim> z, ConstRef<action_dim> a, Workspace& ws) const noexcept {
-    const Index n = z.cols();
-    BMPC_ASSERT(n <= ws.capacity, "Model: batch larger than the workspace");
-    auto za = ws.za.leftCols(n);
-    za.topRows(latent_dim) = z;
-    za.bottomRows(action_dim) = a;
-    return za;
   }
 
   ModelConfig config_;
@@ -299,7 +374,10 @@ class Model {
   Reward reward_;
   Value value_;
   Policy policy_;
-  nn::Arena<S> params_, policy_params_;
+  Termination termination_;
+  nn::Arena<S> params_;
+  std::array<nn::Arena<S>, num_policies> policy_params_;
+  nn::Arena<S> termination_params_;
 };
 
 }  // namespace bmpc

@@ -1,6 +1,7 @@
 #pragma once
 /// \file
-/// \brief The five networks of docs/algorithm.md §1.2, as Mlp types built from a Dims.
+/// \brief The networks of docs/algorithm.md §1.2 (and the termination head of §8), as
+/// Mlp types built from a Dims.
 
 #include <utility>
 
@@ -47,12 +48,15 @@ struct Networks {
   /// [z, a] → mlp → mlp → num_bins reward logits.
   using Reward = nn::Mlp<S, nn::NormedLinear<D.latent + D.action, D.mlp>,
                          nn::NormedLinear<D.mlp, D.mlp>, nn::Linear<D.mlp, D.num_bins>>;
-  /// z → mlp (dropout) → mlp → num_bins value logits; one per ensemble member.
-  using Value = nn::Mlp<S, nn::NormedLinear<D.latent, D.mlp>, nn::NormedLinear<D.mlp, D.mlp>,
+  /// z (V) or [z, a] (Q) → mlp (dropout) → mlp → num_bins value logits; one per ensemble member.
+  using Value = nn::Mlp<S, nn::NormedLinear<D.value_input_dim(), D.mlp>, nn::NormedLinear<D.mlp, D.mlp>,
                         nn::Linear<D.mlp, D.num_bins>>;
   /// z → mlp → mlp → (μ_raw, s_raw), 2 · action outputs.
   using Policy = nn::Mlp<S, nn::NormedLinear<D.latent, D.mlp>, nn::NormedLinear<D.mlp, D.mlp>,
                          nn::Linear<D.mlp, 2 * D.action>>;
+  /// z → mlp → mlp → 1 termination logit (episodic tasks, docs/algorithm.md §8).
+  using Termination = nn::Mlp<S, nn::NormedLinear<D.latent, D.mlp>, nn::NormedLinear<D.mlp, D.mlp>,
+                              nn::Linear<D.mlp, 1>>;
 };
 
 }  // namespace bmpc

@@ -19,6 +19,8 @@ struct MppiConfig {
   int iterations = 6;        ///< MPPI iterations (+2 when action_dim >= 20)
   int num_samples = 512;     ///< candidate sequences per observation, policy ones included
   int num_pi_trajs = 24;     ///< of which sampled from the policy prior
+  int b_pi_trajs = 0;        ///< of those, filled by the model's second policy (two-policy models)
+  int terminal_policy = 0;   ///< the policy whose sample an action-value model is evaluated at, z_H
   int num_elites = 64;       ///< best sequences that form the new distribution
   double temperature = 0.5;  ///< w = exp(temperature · (G - max G))
   double min_std = 0.05;     ///< least σ of the sampling distribution
@@ -35,6 +37,8 @@ struct MppiConfig {
     v.field("iterations", iterations, "MPPI iterations (+2 when the action has 20 or more dimensions)");
     v.field("num_samples", num_samples, "candidate action sequences per plan, policy ones included");
     v.field("num_pi_trajs", num_pi_trajs, "candidates sampled from the policy prior");
+    v.field("b_pi_trajs", b_pi_trajs, "of those, from the second policy (two-policy models)");
+    v.field("terminal_policy", terminal_policy, "policy sampled at z_H for an action-value terminal value (0 or 1)");
     v.field("num_elites", num_elites, "best candidates that refit the sampling distribution");
     v.field("temperature", temperature, "elite weights exp(temperature * (G - max G))");
     v.field("min_std", min_std, "least standard deviation of the sampling distribution");
@@ -49,6 +53,8 @@ struct MppiConfig {
     if (iterations < 1) fail("iterations must be at least 1");
     if (num_samples < 1) fail("num_samples must be at least 1");
     if (num_pi_trajs < 0) fail("num_pi_trajs must be >= 0");
+    if (b_pi_trajs < 0 || b_pi_trajs > num_pi_trajs) fail("b_pi_trajs must be in [0, num_pi_trajs]");
+    if (terminal_policy != 0 && terminal_policy != 1) fail("terminal_policy must be 0 or 1");
     if (num_pi_trajs >= num_samples) {
       fail("num_pi_trajs (" + std::to_string(num_pi_trajs) + ") must be below num_samples (" +
            std::to_string(num_samples) + ")");

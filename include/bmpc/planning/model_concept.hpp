@@ -88,6 +88,16 @@ concept HasPolicy = detail::HasTypes<M> && detail::HasSizes<M> &&
                              detail::Actions<M> eps, PolicyQuery q,
                              detail::Out<M, M::action_dim> a) { m.policy(z, eps, q, a, ws); };
 
+/// The number of policies a model offers: `M::num_policies` when it declares one, else 1.
+template <typename M>
+constexpr int num_policies_of() {
+  if constexpr (requires { M::num_policies; }) {
+    return M::num_policies;
+  } else {
+    return 1;
+  }
+}
+
 /// `m.termination(z, done_out, ws)`: 1 where z is a terminal state, else 0. Optional:
 /// a model without it never terminates.
 template <typename M>

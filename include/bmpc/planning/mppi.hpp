@@ -108,6 +108,9 @@ class Mppi {
     if (!HasPolicy<M> && pi_trajs_ > 0) {
       throw ConfigError("Mppi: the model has no policy(z, eps, PolicyQuery, a, ws); set num_pi_trajs = 0");
     }
+    if (num_policies_of<M>() < 2 && (config.b_pi_trajs > 0 || config.terminal_policy != 0)) {
+      throw ConfigError("Mppi: b_pi_trajs and terminal_policy need a model with two policies");
+    }
     if (!(discount_ > 0.0 && discount_ <= 1.0)) throw ConfigError("Mppi: the model's discount must be in (0, 1]");
     const Index cols = max_obs_ * samples_;
     const Index pi_cols = max_obs_ * pi_trajs_;
@@ -251,7 +254,6 @@ class Mppi {
     const std::int64_t start = timed ? clock_() : 0;
     const Index n = obs.cols();
     const Index cols = n * samples_;
-    const Index pi_cols = n * pi_trajs_;
     const Index h = horizon_;
     // Each worker's stream for this plan, derived from the planner's generator.
     for (auto& w : workers_) w.rng.seed(rng_());
@@ -268,13 +270,19 @@ class Mppi {
     std_.leftCols(h * n).setConstant(static_cast<S>(config_.max_std));
     if (warm) mean_.leftCols(h - 1) = warm_mean_.rightCols(h - 1);
 
-    // 2. Policy trajectories, fixed in the first num_pi_trajs slots of each observation.
+    // 2. Policy trajectories, fixed in the first num_pi_trajs slots of each observation:
+    //    policy A's, then policy B's last b_pi_trajs (two-policy models).
     if constexpr (HasPolicy<M>) {
-      if (pi_cols > 0) {
+      const Index b_slots = config_.b_pi_trajs;
+      const Index slots[2][2] = {{0, pi_trajs_ - b_slots}, {pi_trajs_ - b_slots, b_slots}};
+      for (int policy = 0; policy < 2; ++policy) {
+        const Index first = slots[policy][0], count = slots[policy][1];
+        if (count == 0 || n == 0) continue;
         auto rollout = [&](int k) {
-          const auto [b, e] = share(k, pi_cols);
+          const auto [b, e] = share(k, n * count);
           for (Index cb = b; cb < e; cb += chunk_) {
-            rollout_chunk(model, workers_[k], cb, std::min(e, cb + chunk_), explore);
+            rollout_chunk(model, workers_[k], cb, std::min(e, cb + chunk_), first, count,
+                          PolicyQuery{.policy = policy, .explore = explore});
           }
         };
         pool_->run(rollout);
@@ -313,19 +321,21 @@ class Mppi {
     return iteration;
   }
 
-  // Policy-prior rollout of policy columns [b, e) (column c: observation c / P, slot c % P).
-  void rollout_chunk(const M& model, Worker& w, Index b, Index e, bool explore) noexcept {
+  // Policy-prior rollout of one policy's columns [b, e) (column c: observation c / count,
+  // slot first + c % count).
+  void rollout_chunk(const M& model, Worker& w, Index b, Index e, Index first, Index count,
+                     PolicyQuery query) noexcept {
     const Index len = e - b;
     Batch<latent_dim>* z = &w.z;  // ping-pong between the worker's two latent buffers
     Batch<latent_dim>* z_next = &w.z_next;
     auto a = w.actions.leftCols(len);
     auto eps = w.eps.leftCols(len);
-    for (Index c = b; c < e; ++c) z->col(c - b) = z0_.col(c / pi_trajs_);
+    for (Index c = b; c < e; ++c) z->col(c - b) = z0_.col(c / count);
     for (Index t = 0; t < horizon_; ++t) {
       w.rng.fill_normal(eps.data(), eps.size());
-      model.policy(z->leftCols(len), eps, PolicyQuery{.policy = 0, .explore = explore}, a, w.ws);
+      model.policy(z->leftCols(len), eps, query, a, w.ws);
       auto& slot = actions_[static_cast<std::size_t>(t)];
-      for (Index c = b; c < e; ++c) slot.col((c / pi_trajs_) * samples_ + c % pi_trajs_) = a.col(c - b);
+      for (Index c = b; c < e; ++c) slot.col((c / count) * samples_ + first + c % count) = a.col(c - b);
       if (t + 1 < horizon_) {
         model.next(z->leftCols(len), a, z_next->leftCols(len), w.ws);
         std::swap(z, z_next);
@@ -384,10 +394,11 @@ class Mppi {
     auto v = terminal_.middleCols(b, len);
     Rng pair(shared);  // the same ensemble draws for every chunk of this iteration
     if constexpr (detail::HasActionValue<M>) {
-      // Q(z_H, a_H) at a sample of the guiding policy (acting bounds).
+      // Q(z_H, a_H) at a sample of the terminal policy (acting bounds, even in reanalysis).
       auto a_h = w.actions.leftCols(len);
       w.rng.fill_normal(eps.data(), eps.size());
-      model.policy(z->leftCols(len), eps, PolicyQuery{.policy = 0, .explore = false}, a_h, w.ws);
+      model.policy(z->leftCols(len), eps, PolicyQuery{.policy = config_.terminal_policy, .explore = false}, a_h,
+                   w.ws);
       model.action_value(z->leftCols(len), a_h, v, w.ws, pair);
     } else {
       model.value(z->leftCols(len), v, w.ws, pair);
