@@ -14,7 +14,7 @@ endif()
 option(BMPC_BUILD_TESTS "Build the bmpc unit tests" ${bmpc_is_top_level})
 option(BMPC_BUILD_EXAMPLES "Build the bmpc examples" ${bmpc_is_top_level})
 option(BMPC_BUILD_BENCHMARKS "Build the bmpc benchmarks" ${bmpc_is_top_level})
-option(BMPC_NATIVE "Compile the tests, examples and benchmarks with -O3 -march=native" ON)
+option(BMPC_NATIVE "Compile the tests, examples and benchmarks with -march=native (-O3; the tests -O2)" ON)
 option(BMPC_INSTALL "Generate the install target" ${bmpc_is_top_level})
 option(BMPC_SANITIZE "Build everything here with AddressSanitizer, UndefinedBehaviorSanitizer and Eigen's assertions" OFF)
 option(BMPC_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
@@ -57,21 +57,39 @@ endif()
 
 # Programs built here (tests, examples, benchmarks): GCC 12 reports known false
 # positives from inside Eigen's inlined kernels (a 1-row assignment, the matrix-vector
-# loop) and from its own AVX-512 intrinsics header (`__Y = __Y`, GCC bug 105593, fixed
-# in GCC 13); for GCC before 13 those warnings are switched off.
+# loop, a packet load on a fixed-size vector assigned to a run-time-sized column) and
+# from its own AVX-512 intrinsics header (`__Y = __Y`, GCC bug 105593, fixed in GCC 13);
+# for GCC before 13 those warnings are switched off (the sanitizer build checks bounds
+# at run time).
 add_library(bmpc_build_options INTERFACE)
 set(bmpc_old_gcc "$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>")
 target_compile_options(bmpc_build_options INTERFACE
-  "$<${bmpc_old_gcc}:-Wno-stringop-overflow;-Wno-aggressive-loop-optimizations;-Wno-maybe-uninitialized;-Wno-uninitialized>")
+  "$<${bmpc_old_gcc}:-Wno-stringop-overflow;-Wno-array-bounds;-Wno-aggressive-loop-optimizations;-Wno-maybe-uninitialized;-Wno-uninitialized>")
 # They run where they are built: use the whole instruction set (AVX-512 here is 4x SSE2).
+# -O3 for the programs, examples and benchmarks (what a user runs and measures: -O2 plans
+# about a fifth slower). The test programs (target property BMPC_TEST_PROGRAM) build at
+# -O2, which compiles an agent in two thirds of the time; the sanitizer build checks
+# memory and undefined behaviour, not speed, and builds everything at -O1, as the
+# sanitizers' documentation advises (docs/performance.md, "Build time").
+define_property(TARGET PROPERTY BMPC_TEST_PROGRAM INHERITED
+  BRIEF_DOCS "A test program of this project (built at the tests' optimisation level)"
+  FULL_DOCS "Set on the tests/ folder; its targets inherit it.")
+set(bmpc_program_optimization -O3)
+set(bmpc_test_optimization -O2)
+if(BMPC_SANITIZE)
+  set(bmpc_program_optimization -O1)
+  set(bmpc_test_optimization -O1)
+endif()
 if(BMPC_NATIVE)
-  target_compile_options(bmpc_build_options INTERFACE -O3 -march=native)
+  target_compile_options(bmpc_build_options INTERFACE
+    "$<IF:$<BOOL:$<TARGET_PROPERTY:BMPC_TEST_PROGRAM>>,${bmpc_test_optimization},${bmpc_program_optimization}>"
+    -march=native)
 endif()
 
 # Every target of this project, the MuJoCo tasks included: any error stops the program
 # (no recovery), and assertions (Eigen's bounds and size checks) are on.
 if(BMPC_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -UNDEBUG)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -UNDEBUG -O1)
   add_link_options(-fsanitize=address,undefined)
 endif()
 

@@ -71,7 +71,9 @@ double plan_flops(const MppiConfig& c, Index observations) {
 // A model with the initialisation of docs/algorithm.md §1.4.
 template <Dims D>
 Model<D> initialised_model() {
-  Model<D> model(ModelConfig{.discount = 0.99});
+  ModelConfig config;
+  config.discount = 0.99;
+  Model<D> model(config);
   Rng rng(1);
   model.initialize(rng);
   return model;
@@ -116,7 +118,9 @@ void BM_plan_reanalysis(benchmark::State& state) {
 template <Dims D>
 void BM_update(benchmark::State& state) {
   using M = Learner<D>;
-  M model(ModelConfig{.discount = 0.99}, LearnerConfig{}, 1);
+  ModelConfig config;
+  config.discount = 0.99;
+  M model(config, LearnerConfig{}, 1);
   const int h = 3;
   const Index b = 256, n = h * b;
   TrainingBatch<D, float> batch;

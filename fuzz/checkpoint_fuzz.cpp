@@ -9,6 +9,7 @@
 #include <optional>
 #include <vector>
 
+#include "bmpc/deploy.hpp"
 #include "fuzz/fuzz_agent.hpp"
 
 namespace {

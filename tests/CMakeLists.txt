@@ -1,5 +1,7 @@
 find_package(Catch2 2.13 REQUIRED)
 include(Catch)
+# Every program here builds at the tests' optimisation level (the top-level CMakeLists.txt).
+set_property(DIRECTORY PROPERTY BMPC_TEST_PROGRAM ON)
 
 # Warnings for our own code; Eigen and Catch2 come in as system headers.
 add_library(bmpc_test_options INTERFACE)
@@ -10,11 +12,19 @@ target_include_directories(bmpc_test_options INTERFACE ${CMAKE_CURRENT_SOURCE_DI
 add_library(bmpc_test_main OBJECT support/catch_main.cpp)
 target_link_libraries(bmpc_test_main PRIVATE Catch2::Catch2)
 
+# The sanitizer build runs the library's checks, not its long training runs: it leaves
+# out the test cases tagged [learning] or [slow] (minutes each under the sanitizers; their
+# code paths run in the other cases there) and [kill] (processes killed from outside).
+set(bmpc_test_spec)
+if(BMPC_SANITIZE)
+  set(bmpc_test_spec TEST_SPEC "~[learning]~[slow]~[kill]")
+endif()
+
 # One executable per folder of tests; every Catch2 test case becomes a ctest test.
 function(bmpc_add_test name)
   add_executable(${name} ${ARGN} $<TARGET_OBJECTS:bmpc_test_main>)
   target_link_libraries(${name} PRIVATE bmpc_test_options)
-  catch_discover_tests(${name} TEST_PREFIX "${name}: ")
+  catch_discover_tests(${name} TEST_PREFIX "${name}: " ${bmpc_test_spec})
 endfunction()
 
 bmpc_add_test(math_tests
@@ -126,16 +136,11 @@ bmpc_add_test(recipes_tests agent/recipes_agent_test.cpp agent/episodic_test.cpp
 target_link_libraries(recipes_tests PRIVATE Threads::Threads)
 target_link_libraries(deploy_tests PRIVATE Threads::Threads)
 target_link_libraries(agent_tests PRIVATE Threads::Threads)
-# The sanitizer build runs the short learning test only (the full one takes tens of
-# minutes there).
-if(BMPC_SANITIZE)
-  add_executable(end_to_end_tests agent/end_to_end_test.cpp $<TARGET_OBJECTS:bmpc_test_main>)
-  target_link_libraries(end_to_end_tests PRIVATE bmpc_test_options)
-  catch_discover_tests(end_to_end_tests TEST_PREFIX "end_to_end_tests: " TEST_SPEC "[short]")
-else()
+# Learning runs only: none of them runs in the sanitizer build.
+if(NOT BMPC_SANITIZE)
   bmpc_add_test(end_to_end_tests agent/end_to_end_test.cpp)
+  target_link_libraries(end_to_end_tests PRIVATE Threads::Threads)
 endif()
-target_link_libraries(end_to_end_tests PRIVATE Threads::Threads)
 
 # The MuJoCo tasks of the examples (no agent inside: cheap to build).
 if(TARGET bmpc_dmc)
@@ -154,7 +159,13 @@ if(TARGET bmpc_dmc)
 endif()
 
 # Reliability: identical reruns, faults recovered from or reported (non-finite values,
-# a full disk, inconsistent checkpoints) and training processes killed with SIGKILL.
+# a full disk, inconsistent checkpoints) and training processes killed with SIGKILL
+# (not in the sanitizer build, with the long run: see bmpc_test_spec).
+if(BMPC_SANITIZE)
+  bmpc_add_test(reliability_tests reliability/determinism_test.cpp reliability/faults_test.cpp)
+  target_link_libraries(reliability_tests PRIVATE Threads::Threads)
+  return()
+endif()
 add_executable(bmpc_training_process reliability/training_process.cpp)
 target_link_libraries(bmpc_training_process PRIVATE bmpc_test_options Threads::Threads)
 bmpc_add_test(reliability_tests
@@ -169,10 +180,5 @@ add_dependencies(reliability_tests bmpc_training_process)
 # memory flat. The suite runs a short version; the documented command runs it long.
 add_executable(bmpc_long_run reliability/long_run.cpp)
 target_link_libraries(bmpc_long_run PRIVATE bmpc_test_options Threads::Threads)
-# AddressSanitizer keeps freed memory in quarantine: there the memory figure is not
-# checked, and a smaller buffer keeps the run short.
-set(long_run_args --laps 3 --capacity 1000 --max-growth-kib 1024)
-if(BMPC_SANITIZE)
-  set(long_run_args --laps 3 --capacity 400 --max-growth-kib 1000000000)
-endif()
-add_test(NAME "long run: buffer filled 3 times, invariants hold, memory flat" COMMAND bmpc_long_run ${long_run_args})
+add_test(NAME "long run: buffer filled 3 times, invariants hold, memory flat"
+  COMMAND bmpc_long_run --laps 3 --capacity 1000 --max-growth-kib 1024)

@@ -78,7 +78,7 @@ TEST_CASE("a termination without the episodic option is refused with a sentence 
                                        Contains("set ModelConfig::episodic"));
 }
 
-TEST_CASE("the termination flag is stored, sampled and learned from", "[episodic]") {
+TEST_CASE("the termination flag is stored, sampled and learned from", "[episodic][slow]") {
   Agent<kDims> agent(corridor_config(), 3000);
   Corridor env;
   TrainerConfig run;

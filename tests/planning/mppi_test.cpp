@@ -211,7 +211,9 @@ TEST_CASE("iterations: +2 for action_dim >= 20", "[planning]") {
 
 TEST_CASE("same seed and thread count: bit-for-bit the same plans", "[planning][threads]") {
   using Tiny = Model<Dims{.obs = 6, .action = 3, .latent = 16, .mlp = 32, .enc = 16}>;
-  Tiny model(ModelConfig{.discount = 0.99});
+  ModelConfig model_config;
+  model_config.discount = 0.99;
+  Tiny model(model_config);
   // Random weights everywhere, so that returns differ between candidates.
   Rng init(1);
   model.initialize(init);

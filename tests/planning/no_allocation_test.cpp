@@ -85,7 +85,9 @@ using SmallModel = bmpc::Model<kDims>;
 
 // A model with the initialisation of docs/algorithm.md §1.4 (non-trivial weights everywhere but the zeroed heads).
 SmallModel initialised_model() {
-  SmallModel model(ModelConfig{.discount = 0.99});
+  ModelConfig config;
+  config.discount = 0.99;
+  SmallModel model(config);
   Rng rng(1);
   model.initialize(rng);
   return model;

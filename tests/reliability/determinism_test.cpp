@@ -21,7 +21,7 @@ void train(const fs::path& out, int threads, std::uint64_t seed) {
 }
 }  // namespace
 
-TEST_CASE("the same seed and thread count give identical metrics and checkpoints", "[reliability]") {
+TEST_CASE("the same seed and thread count give identical metrics and checkpoints", "[reliability][slow]") {
   const int threads = GENERATE(1, 2);
   const fs::path dir = temp_dir("determinism_" + std::to_string(threads));
   train(dir / "a", threads, 7);

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <type_traits>
 
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/init.hpp"
@@ -44,25 +45,41 @@ struct Mish {
   template <typename X>
   static void forward(X&& x) noexcept {
     using S = typename std::decay_t<X>::Scalar;
-    for (Index j = 0; j < x.cols(); ++j) {
-      auto a = x.col(j).array();
-      const auto e = a.min(S(20)).exp().eval();
-      const auto n = (e * (e + S(2))).eval();
+    for_each_chunk(x.rows(), x.cols(), [&](Index j, Index i, Index len) {
+      auto a = x.col(j).segment(i, len).array();
+      const Chunk<S> e = a.min(S(20)).exp();
+      const Chunk<S> n = e * (e + S(2));
       a = a * n / (n + S(2));
-    }
+    });
   }
 
   /// d ← d ⊙ mish'(in), mish'(x) = t + x (1 - t²) σ(x), t = tanh(softplus(x)).
   template <typename In, typename Out, typename D>
   static void backward(const In& in, const Out& /*out*/, D&& d) noexcept {
     using S = typename std::decay_t<D>::Scalar;
-    for (Index j = 0; j < d.cols(); ++j) {
-      const auto x = in.col(j).array();
-      const auto e = x.min(S(20)).exp().eval();
-      const auto n = (e * (e + S(2))).eval();
-      const auto t = (n / (n + S(2))).eval();
-      const auto sigmoid = (e / (e + S(1))).eval();
-      d.col(j).array() *= t + x * (S(1) - t * t) * sigmoid;
+    for_each_chunk(d.rows(), d.cols(), [&](Index j, Index i, Index len) {
+      const auto x = in.col(j).segment(i, len).array();
+      const Chunk<S> e = x.min(S(20)).exp();
+      const Chunk<S> n = e * (e + S(2));
+      const Chunk<S> t = n / (n + S(2));
+      const Chunk<S> sigmoid = e / (e + S(1));
+      d.col(j).segment(i, len).array() *= t + x * (S(1) - t * t) * sigmoid;
+    });
+  }
+
+ private:
+  // Intermediate values live in stack arrays of at most kChunk scalars: the batch's
+  // rows are run-time sized (nn::Batch), and a run-time-sized temporary would be a heap
+  // allocation on every call.
+  static constexpr Index kChunk = 64;
+  template <typename S>
+  using Chunk = Eigen::Array<S, Eigen::Dynamic, 1, Eigen::ColMajor, kChunk, 1>;
+
+  // Calls f(column, first row, rows) for every column and every run of ≤ kChunk rows.
+  template <typename F>
+  static void for_each_chunk(Index rows, Index cols, F&& f) {
+    for (Index j = 0; j < cols; ++j) {
+      for (Index i = 0; i < rows; i += kChunk) f(j, i, std::min(kChunk, rows - i));
     }
   }
 };

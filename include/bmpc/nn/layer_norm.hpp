@@ -55,8 +55,8 @@ class LayerNorm {
   /// Normalises `y` in place; with a tape, keeps what backward needs.
   template <typename S, typename Y>
   void normalize(const S* params, Y& y, Tape<S>* tape) const noexcept {
-    const Eigen::Map<const Eigen::Matrix<S, Width, 1>> gain(params);
-    const Eigen::Map<const Eigen::Matrix<S, Width, 1>> bias(params + Width);
+    const Eigen::Map<const DynamicVector<S>> gain(params, Width);
+    const Eigen::Map<const DynamicVector<S>> bias(params + Width, Width);
     const S eps_s = static_cast<S>(eps);
     for (Index j = 0; j < y.cols(); ++j) {
       auto col = y.col(j).array();
@@ -75,9 +75,9 @@ class LayerNorm {
   /// Backpropagates `d` in place (from dL/dy to dL/dx), accumulating dg and db.
   template <typename S, typename D>
   void backpropagate(const S* params, const Tape<S>& tape, D& d, S* grads) const noexcept {
-    const Eigen::Map<const Eigen::Matrix<S, Width, 1>> gain(params);
-    Eigen::Map<Eigen::Matrix<S, Width, 1>> dgain(grads);
-    Eigen::Map<Eigen::Matrix<S, Width, 1>> dbias(grads + Width);
+    const Eigen::Map<const DynamicVector<S>> gain(params, Width);
+    Eigen::Map<DynamicVector<S>> dgain(grads, Width);
+    Eigen::Map<DynamicVector<S>> dbias(grads + Width, Width);
     for (Index j = 0; j < d.cols(); ++j) {
       auto dj = d.col(j).array();
       const auto xhat = tape.xhat.col(j).array();

@@ -39,15 +39,15 @@ class Linear {
   template <typename S>
   struct Tape {};
 
-  /// The weight W as an Out × In map of `params`.
+  /// The weight W as an Out × In map of `params` (run-time sized, see DynamicMatrix).
   template <typename S>
   static auto weight(const S* params) {
-    return Eigen::Map<const Eigen::Matrix<S, Out, In>>(params);
+    return Eigen::Map<const DynamicMatrix<S>>(params, Out, In);
   }
   /// The bias b as an Out × 1 map of `params + weight_count`.
   template <typename S>
   static auto bias(const S* params) {
-    return Eigen::Map<const Eigen::Matrix<S, Out, 1>>(params + weight_count);
+    return Eigen::Map<const DynamicVector<S>>(params + weight_count, Out);
   }
 
   /// Initialises W and b with init_linear; `is_last`: the network's last layer.
@@ -88,10 +88,8 @@ class Linear {
   template <typename S>
   static void accumulate(const S* params, ConstBatchRef<S, In> x, ConstBatchRef<S, Out> d,
                          S* grads, BatchRef<S, In>* dx) {
-    // A run-time-sized view: Eigen's unrolling heuristics overflow on fixed 512 × 512
-    // destinations.
-    Eigen::Map<Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>> dw(grads, Out, In);
-    Eigen::Map<Eigen::Matrix<S, Out, 1>> db(grads + weight_count);
+    Eigen::Map<DynamicMatrix<S>> dw(grads, Out, In);
+    Eigen::Map<DynamicVector<S>> db(grads + weight_count, Out);
     dw.noalias() += d * x.transpose();
     db += d.rowwise().sum();
     if (dx != nullptr) dx->noalias() = weight(params).transpose() * d;

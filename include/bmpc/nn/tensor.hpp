@@ -11,9 +11,22 @@ namespace bmpc::nn {
 /// Signed index and size type of batches and arenas (Eigen::Index).
 using Index = Eigen::Index;
 
+/// A run-time-sized matrix. Layers compute on run-time-sized views of their fixed-size
+/// shapes, so that every layer width shares one instantiation of Eigen's kernels: a
+/// fixed-size expression is compiled anew for every width (most of a build's time), and
+/// at these widths (tens to hundreds of rows) the run-time size costs nothing measurable
+/// (docs/performance.md, "Build time").
+template <typename S>
+using DynamicMatrix = Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>;
+/// A run-time-sized column vector (see DynamicMatrix).
+template <typename S>
+using DynamicVector = Eigen::Matrix<S, Eigen::Dynamic, 1>;
+
 /// A batch: `Rows` features × one column per sample (column-major, samples contiguous).
+/// `Rows` documents the shape and sizes the batch where it is created; the type is
+/// run-time sized (see DynamicMatrix), except for one-row batches, which stay row vectors.
 template <typename S, int Rows>
-using Batch = Eigen::Matrix<S, Rows, Eigen::Dynamic>;
+using Batch = Eigen::Matrix<S, Rows == 1 ? 1 : Eigen::Dynamic, Eigen::Dynamic>;
 
 /// A writable view of a batch (a whole Batch, a Map, or a block of one; no copy).
 template <typename S, int Rows>
