@@ -1,7 +1,8 @@
 // The hot paths of BMPC at docs/algorithm.md's defaults: one acting plan (1M and small presets,
 // obs 24 / action 6), one reanalysis plan of 60 observations, one full update at batch
 // 256, and one network-policy forward for a single observation (in the model and in
-// the deployed bmpc::Policy); planning with 1 and 2
+// the deployed bmpc::Policy, and from the full training agent with its heap size);
+// planning with 1 and 2
 // threads. GFLOP/s counts the matrix products of the networks (2 · in · out per sample
 // and layer forward, 3× for forward + backward); `of_ceiling` divides it by plain Eigen
 // products of the same kind on as many threads, measured once at the start of the run.
@@ -13,6 +14,7 @@
 #include <bmpc/bmpc.hpp>
 #include <bmpc/planning/mppi.hpp>
 #include <chrono>
+#include <malloc.h>
 #include <map>
 
 namespace {
@@ -169,6 +171,23 @@ void BM_deployed_policy(benchmark::State& state) {
   state.counters["resident_KiB"] = static_cast<double>(policy.resident_bytes()) / 1024.0;
 }
 
+// The same network-policy action from the full training agent (model, learner with its
+// gradients and Adam states, planner, a 100k-step replay buffer), with the heap it holds.
+template <Dims D>
+void BM_training_agent_policy(benchmark::State& state) {
+  const auto heap = [] {
+    const struct mallinfo2 m = mallinfo2();
+    return static_cast<double>(m.uordblks + m.hblkhd);
+  };
+  const double before = heap();
+  Agent<D> agent(AgentConfig{}, 100'000);
+  const double held = heap() - before;
+  const Observation<D.obs> obs = Observation<D.obs>::Random();
+  const ActOptions options{.policy = ActingPolicy::network, .noise = Noise::none};
+  for (auto _ : state) benchmark::DoNotOptimize(agent.act(obs, options).action.data());
+  state.counters["resident_KiB"] = held / 1024.0;
+}
+
 constexpr Dims k1M = Preset1M<24, 6>;
 constexpr Dims kSmall = PresetSmall<24, 6>;
 
@@ -182,5 +201,6 @@ BENCHMARK_TEMPLATE(BM_policy_forward, k1M)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_policy_forward, kSmall)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_deployed_policy, k1M)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_deployed_policy, kSmall)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_training_agent_policy, k1M)->Unit(benchmark::kMicrosecond);
 
 }  // namespace

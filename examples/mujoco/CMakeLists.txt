@@ -92,24 +92,26 @@ if(BMPC_INSTALL)
 endif()
 
 if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_PRESETS)
-  # A short pendulum run through both programs: train, resume, evaluate, plot.
+  # A short pendulum run through both programs: train, resume, evaluate, plot. A run
+  # ends and stops at episode ends (pendulum: 500 agent steps); the first run stops
+  # after the seed phase and its pretraining, the resume trains one episode.
   set(run_dir ${CMAKE_CURRENT_BINARY_DIR}/program_test)
   # Fresh folders: a resume continues whatever metrics.csv its folder holds.
   add_test(NAME "bmpc-train: fresh folders" COMMAND ${CMAKE_COMMAND} -E rm -rf ${run_dir} ${run_dir}_resumed
     ${run_dir}_tdmpc2)
   set_tests_properties("bmpc-train: fresh folders" PROPERTIES FIXTURES_SETUP dmc_folders)
   add_test(NAME "bmpc-train: short run" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1
-    --steps 700 --stop-at 600 --seed-steps 500 --eval-every 600 --eval-episodes 1 --out ${run_dir})
+    --steps 1000 --stop-at 500 --seed-steps 500 --eval-every 500 --eval-episodes 1 --out ${run_dir})
   set_tests_properties("bmpc-train: short run" PROPERTIES FIXTURES_SETUP dmc_run FIXTURES_REQUIRED dmc_folders
-    PASS_REGULAR_EXPRESSION "stopped at step 600 of 700; continue with --resume")
+    PASS_REGULAR_EXPRESSION "stopped at step 500 of 1000; continue with --resume")
   add_test(NAME "bmpc-train: resume" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1
-    --steps 700 --seed-steps 500 --eval-every 600 --eval-episodes 1 --out ${run_dir}_resumed
+    --steps 1000 --seed-steps 500 --eval-every 500 --eval-episodes 1 --out ${run_dir}_resumed
     --resume ${run_dir}/checkpoint.bin)
   set_tests_properties("bmpc-train: resume" PROPERTIES FIXTURES_REQUIRED dmc_run
-    PASS_REGULAR_EXPRESSION "step 700/700.*final evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy")
+    PASS_REGULAR_EXPRESSION "step 1000/1000.*final evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy")
   add_test(NAME "bmpc-eval: checkpoint" COMMAND bmpc-eval ${run_dir}/checkpoint.bin --episodes 1 --threads 1)
   set_tests_properties("bmpc-eval: checkpoint" PROPERTIES FIXTURES_REQUIRED dmc_run
-    PASS_REGULAR_EXPRESSION "at step 600 .*evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy [0-9.]+ ± [0-9.]+ \\(1 episodes? each\\)")
+    PASS_REGULAR_EXPRESSION "at step 500 .*evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy [0-9.]+ ± [0-9.]+ \\(1 episodes? each\\)")
   add_test(NAME "bmpc-eval: checkpoint of another task" COMMAND bmpc-eval ${run_dir}/checkpoint.bin
     --task acrobot-swingup --preset cpu)
   set_tests_properties("bmpc-eval: checkpoint of another task" PROPERTIES FIXTURES_REQUIRED dmc_run
@@ -129,14 +131,14 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
   if("tdmpc2" IN_LIST BMPC_DMC_RECIPES)
     # The TD-MPC2 recipe through the program, and its checkpoint through bmpc-eval.
     add_test(NAME "bmpc-train: the tdmpc2 recipe" COMMAND bmpc-train --task pendulum-swingup --preset cpu
-      --recipe tdmpc2 --threads 1 --steps 600 --seed-steps 500 --eval-every 600 --eval-episodes 1
+      --recipe tdmpc2 --threads 1 --steps 1000 --seed-steps 500 --eval-every 1000 --eval-episodes 1
       --out ${run_dir}_tdmpc2)
     set_tests_properties("bmpc-train: the tdmpc2 recipe" PROPERTIES FIXTURES_SETUP dmc_tdmpc2 FIXTURES_REQUIRED dmc_folders
       PASS_REGULAR_EXPRESSION "tdmpc2 on pendulum-swingup.*final evaluation: MPC policy")
     add_test(NAME "bmpc-eval: a tdmpc2 checkpoint" COMMAND bmpc-eval ${run_dir}_tdmpc2/checkpoint.bin --episodes 1
       --threads 1)
     set_tests_properties("bmpc-eval: a tdmpc2 checkpoint" PROPERTIES FIXTURES_REQUIRED dmc_tdmpc2
-      PASS_REGULAR_EXPRESSION "at step 600 .*evaluation: MPC policy")
+      PASS_REGULAR_EXPRESSION "at step 1000 .*evaluation: MPC policy")
   endif()
   find_program(SYSTEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
   if(SYSTEM_PYTHON3)
