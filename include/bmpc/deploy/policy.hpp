@@ -73,7 +73,8 @@ class Policy {
   }
 
   /// The action for `obs`: tanh(μ_raw) of the policy at encoder(obs). A non-finite
-  /// observation gives the zero action (counted in rejected()). Allocates nothing.
+  /// observation, or finite weights whose forward overflows, gives the zero action
+  /// (counted in rejected()), as the agent's act() does. Allocates nothing.
   BMPC_NONBLOCKING const Action& act(const Obs& obs) noexcept {
     if (!obs.allFinite()) {
       action_.setZero();
@@ -83,10 +84,14 @@ class Policy {
     encoder_.forward(encoder_params_.data(), obs, z_, encoder_ws_);
     policy_.forward(policy_params_.data(), z_, out_, policy_ws_);
     policy_head::mean_action<D.action>(out_, action_);
+    if (!action_.allFinite()) {
+      action_.setZero();
+      ++rejected_;
+    }
     return action_;
   }
 
-  /// Observations refused by act() for not being finite.
+  /// Calls of act() that returned the zero action (a non-finite observation or action).
   long rejected() const noexcept { return rejected_; }
 
   /// Bytes this object holds on the heap and inline: weights and workspaces.
