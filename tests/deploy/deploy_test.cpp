@@ -69,6 +69,16 @@ TEST_CASE("the deployed policy acts as the agent's network policy", "[deploy]") 
   CHECK(a.rejected() == 1);
 }
 
+TEST_CASE("finite weights whose forward overflows give the zero action, counted", "[deploy]") {
+  auto model = trained().agent.model();
+  auto& weights = model.policy_params();
+  for (Eigen::Index i = 0; i < weights.size(); ++i) weights[i] = (i % 2 == 0 ? 3e38f : -3e38f);
+  Policy<kDims> policy(model);
+  const Observation<4> obs = PointMass{}.reset(1);
+  CHECK(policy.act(obs).isZero(0));
+  CHECK(policy.rejected() == 1);
+}
+
 TEST_CASE("the exported file is small: the policy holds a fraction of the agent", "[deploy]") {
   auto& t = trained();
   const auto policy = Policy<kDims>::load(t.dir / "policy.bin");
