@@ -93,6 +93,35 @@ if(BMPC_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# The kernel of the layers' inference products (include/bmpc/nn/gemm.hpp) in the programs
+# built here: libxsmm's JIT small-matrix kernels where Debian's libxsmm-dev is found
+# (auto), or Eigen's GEMM, the portable path. A consumer of the installed headers turns
+# libxsmm on by defining BMPC_WITH_LIBXSMM and linking -lxsmm -lxsmmnoblas
+# (docs/performance.md, "Kernels").
+set(BMPC_KERNELS auto CACHE STRING "Products of the layers: auto (libxsmm if found), libxsmm or eigen")
+set_property(CACHE BMPC_KERNELS PROPERTY STRINGS auto libxsmm eigen)
+if(NOT BMPC_KERNELS MATCHES "^(auto|libxsmm|eigen)$")
+  message(FATAL_ERROR "BMPC_KERNELS: unknown value '${BMPC_KERNELS}' (known: auto, libxsmm, eigen)")
+endif()
+set(bmpc_kernels eigen)
+if(NOT BMPC_KERNELS STREQUAL "eigen")
+  find_path(LIBXSMM_INCLUDE_DIR libxsmm.h)
+  find_library(LIBXSMM_LIBRARY xsmm)
+  find_library(LIBXSMM_NOBLAS_LIBRARY xsmmnoblas)
+  if(LIBXSMM_INCLUDE_DIR AND LIBXSMM_LIBRARY AND LIBXSMM_NOBLAS_LIBRARY)
+    set(bmpc_kernels libxsmm)
+    find_package(Threads REQUIRED)
+    # libxsmm before its BLAS stand-in, which satisfies libxsmm's references.
+    target_include_directories(bmpc_build_options SYSTEM INTERFACE ${LIBXSMM_INCLUDE_DIR})
+    target_link_libraries(bmpc_build_options INTERFACE ${LIBXSMM_LIBRARY} ${LIBXSMM_NOBLAS_LIBRARY}
+      Threads::Threads ${CMAKE_DL_LIBS} m)
+    target_compile_definitions(bmpc_build_options INTERFACE BMPC_WITH_LIBXSMM=1)
+  elseif(BMPC_KERNELS STREQUAL "libxsmm")
+    message(FATAL_ERROR "BMPC_KERNELS=libxsmm: libxsmm was not found (Debian: apt-get install libxsmm-dev)")
+  endif()
+endif()
+message(STATUS "bmpc: layer products with ${bmpc_kernels}")
+
 # Examples first: the tests also cover the MuJoCo tasks the examples build.
 if(BMPC_BUILD_TESTS OR BMPC_BUILD_FUZZERS)
   enable_testing()

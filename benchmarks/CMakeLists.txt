@@ -10,3 +10,9 @@ add_executable(bmpc_bench_agent agent_bench.cpp)
 target_link_libraries(bmpc_bench_agent PRIVATE bmpc_benchmark_options)
 find_package(Threads REQUIRED)
 target_link_libraries(bmpc_bench_agent PRIVATE Threads::Threads)
+
+add_executable(bmpc_bench_training_step training_step_bench.cpp)
+target_link_libraries(bmpc_bench_training_step PRIVATE bmpc_benchmark_options)
+
+add_executable(bmpc_bench_kernel kernel_bench.cpp)
+target_link_libraries(bmpc_bench_kernel PRIVATE bmpc_benchmark_options)

@@ -4,8 +4,10 @@
 // the deployed bmpc::Policy, and from the full training agent with its heap size);
 // planning with 1 and 2
 // threads. GFLOP/s counts the matrix products of the networks (2 · in · out per sample
-// and layer forward, 3× for forward + backward); `of_ceiling` divides it by plain Eigen
-// products of the same kind on as many threads, measured once at the start of the run.
+// and layer forward, 3× for forward + backward). Each row also reports, for its thread
+// count, the machine's fp32 peak (`peak`, peak.hpp: the figure every share in
+// docs/performance.md is taken of) and plain Eigen products of the planner's shapes
+// (`gemm`, a reference), both measured in the same run.
 //
 //   bmpc_bench_agent --benchmark_counters_tabular=true
 
@@ -13,6 +15,8 @@
 
 #include <bmpc/bmpc.hpp>
 #include <bmpc/planning/mppi.hpp>
+
+#include "peak.hpp"
 #include <chrono>
 #include <malloc.h>
 #include <map>
@@ -30,7 +34,7 @@ double flops(Index columns) {
 }
 
 // Plain float GEMM (384 × 384) · (384 × 512 per thread), one slice per thread.
-double ceiling_gflops(int threads) {
+double gemm_gflops(int threads) {
   static std::map<int, double> cache;
   if (auto it = cache.find(threads); it != cache.end()) return it->second;
   const Index n = 512;
@@ -56,7 +60,8 @@ double ceiling_gflops(int threads) {
 void report(benchmark::State& state, double flops_per_iteration, int threads) {
   state.counters["GFLOP/s"] =
       benchmark::Counter(flops_per_iteration / 1e9, benchmark::Counter::kIsIterationInvariantRate);
-  state.counters["ceiling"] = ceiling_gflops(threads);
+  state.counters["peak"] = bench::fp32_peak_gflops(threads);
+  state.counters["gemm"] = gemm_gflops(threads);
   state.counters["threads"] = threads;
 }
 
@@ -191,6 +196,8 @@ void BM_training_agent_policy(benchmark::State& state) {
 constexpr Dims k1M = Preset1M<24, 6>;
 constexpr Dims kSmall = PresetSmall<24, 6>;
 
+BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Arg(2)->Iterations(1);
+BENCHMARK(bench::BM_bf16_peak)->Arg(1)->Arg(2)->Iterations(1);
 BENCHMARK_TEMPLATE(BM_plan_acting, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_plan_acting, kSmall)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_plan_reanalysis, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();

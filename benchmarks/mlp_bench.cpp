@@ -1,6 +1,7 @@
 // The dynamics net of docs/algorithm.md §1.2 at TD-MPC2's 1M and 5M sizes (6 actions): inference forward
 // and training forward + backward, next to plain Eigen matrix products of the same
-// shapes (the ceiling). GFLOP/s counts the matrix products only: 2·in·out per sample
+// shapes (a reference), after the machine's fp32 and bf16 peak rows (peak.hpp), which
+// docs/performance.md takes every share of. GFLOP/s counts the matrix products only: 2·in·out per sample
 // and layer forward, three times that for forward + backward.
 //
 //   bmpc_bench_mlp --benchmark_counters_tabular=true
@@ -9,6 +10,8 @@
 
 #include <bmpc/bmpc.hpp>
 #include <vector>
+
+#include "peak.hpp"
 
 namespace {
 
@@ -68,7 +71,7 @@ void BM_train(benchmark::State& state) {
   set_rate(state, 3.0 * forward_flops<Net>(batch));
 }
 
-// The ceiling: the same chain of products with nothing else (no bias, norm, activation).
+// The reference: the same chain of products with nothing else (no bias, norm, activation).
 template <typename Net, bool Backward>
 void BM_gemm(benchmark::State& state) {
   const Index batch = state.range(0);
@@ -100,6 +103,8 @@ void BM_gemm(benchmark::State& state) {
   BENCHMARK_TEMPLATE(BM_train, Net)->Arg(1)->Arg(256)->Arg(512);                         \
   BENCHMARK_TEMPLATE(BM_gemm, Net, true)->Arg(1)->Arg(256)->Arg(512);
 
+BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Iterations(1);
+BENCHMARK(bench::BM_bf16_peak)->Arg(1)->Iterations(1);
 BMPC_MLP_BENCH(Dynamics1M)
 BMPC_MLP_BENCH(Dynamics5M)
 

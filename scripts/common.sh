@@ -9,7 +9,7 @@ BMPC_JOBS="$(nproc)"
 # The Debian 12 packages every build needs.
 # libqhull-dev only because Debian's mujoco CMake package names its include folder.
 BMPC_PACKAGES=(cmake g++ make libeigen3-dev catch2 libbenchmark-dev nlohmann-json3-dev doxygen
-  libmujoco-dev libqhull-dev libcli11-dev python3-matplotlib valgrind)
+  libmujoco-dev libqhull-dev libcli11-dev python3-matplotlib valgrind libxsmm-dev)
 
 bmpc_require_packages() {
   local missing=()

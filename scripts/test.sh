@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Installs what is missing, then builds and runs the whole test suite in three builds:
-#   release   everything in Release (build/release)
+#   release   everything in Release (build/release), the layers' products with libxsmm
 #   sanitize  the library's tests and the MuJoCo tasks' under AddressSanitizer +
-#             UndefinedBehaviorSanitizer with Eigen's assertions on (build/sanitize)
+#             UndefinedBehaviorSanitizer with Eigen's assertions on (build/sanitize),
+#             the products with Eigen's kernel: CI tests both kernel paths
 #   fuzz      the libFuzzer targets with clang, each fuzzing for 60 s (build/fuzz)
 # BMPC_TEST_STAGES picks some (default: all three); extra arguments go to the release ctest.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -24,14 +25,15 @@ for stage in $stages; do
   case "$stage" in
     release)
       BMPC_BUILD_DIR="$BMPC_ROOT/build/release"
-      bmpc_build -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=ON "${dmc[@]}"
+      bmpc_build -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=ON -DBMPC_KERNELS=libxsmm \
+        "${dmc[@]}"
       run_stage release "$@" ;;
     sanitize)
       BMPC_BUILD_DIR="$BMPC_ROOT/build/sanitize"
       # The MuJoCo tasks without agents: bmpc-train's runs use the full planner of docs/algorithm.md,
       # too slow under the sanitizers (their library code is tested there on its own).
       bmpc_build -DBMPC_SANITIZE=ON -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF \
-        -DBMPC_INSTALL=OFF -DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES=""
+        -DBMPC_INSTALL=OFF -DBMPC_KERNELS=eigen -DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES=""
       run_stage sanitize ;;
     fuzz)
       BMPC_BUILD_DIR="$BMPC_ROOT/build/fuzz"

@@ -33,6 +33,7 @@ bmpc_add_test(math_tests
   math/running_scale_test.cpp
   math/two_hot_test.cpp)
 bmpc_add_test(nn_tests
+  nn/gemm_test.cpp
   nn/gradient_test.cpp
   nn/init_test.cpp
   nn/layers_test.cpp
@@ -48,6 +49,9 @@ target_compile_definitions(model_tests PRIVATE
   BMPC_TDMPC2_GOLDEN_FILE="${CMAKE_CURRENT_SOURCE_DIR}/data/tdmpc2_tiny.json")
 
 target_link_libraries(nn_tests PRIVATE Threads::Threads)
+if(bmpc_kernels STREQUAL "libxsmm")
+  target_compile_definitions(nn_tests PRIVATE BMPC_EXPECT_LIBXSMM=1)
+endif()
 
 # Checks of the build and the tooling rather than of run-time behaviour; the sanitizer
 # build (BMPC_SANITIZE) leaves them out, and the allocation test, which replaces the

@@ -69,7 +69,7 @@ std::string last_value(const std::string& csv, const std::string& name) {
 TEST_CASE("non-finite observations and rewards drop their episode and are counted", "[reliability]") {
   const int bad_step = GENERATE(0, 10);
   const bool bad_reward = bad_step != 0 && GENERATE(false, true);
-  Agent<kDims> agent(light_config(), 600);
+  Agent<kDims> agent(light_config(), 400);
   Glitchy env, eval_env;
   env.bad_episodes = {1, 4, 5};  // 4 and 5 in a row, below the limit of 3
   env.bad_step = bad_step;
@@ -77,18 +77,19 @@ TEST_CASE("non-finite observations and rewards drop their episode and are counte
   eval_env.bad_episodes = {0};  // the first evaluation episode
   eval_env.bad_step = 5;
   const fs::path dir = temp_dir("nonfinite");
-  TrainerConfig run = quiet_run(600, dir);
+  TrainerConfig run = quiet_run(400, dir);
   Trainer trainer(agent, env, eval_env, run);
   trainer.run();
   // Three training episodes and one evaluation episode dropped; the dropped training
-  // steps still count, so the run ends at the first whole-episode end at or after 600.
+  // steps still count, so the run ends at the first whole-episode end at or after 400.
   CHECK(trainer.state().dropped_episodes == 4);
-  CHECK(trainer.state().step == (bad_step == 0 ? 600 : 630));
-  CHECK(trainer.train_returns().size() == 12);
-  CHECK(agent.buffer().episodes_added() == 12);
+  CHECK(trainer.state().step == (bad_step == 0 ? 400 : 430));
+  CHECK(trainer.train_returns().size() == 8);
+  CHECK(agent.buffer().episodes_added() == 8);
   CHECK(buffer_finite(agent));
   const std::string csv = read_text(dir / "metrics.csv");
-  CHECK(std::count(csv.begin(), csv.end(), '\n') == 1 + 12 + 3 + 4);  // header, train, dropped, eval rows
+  // Header, train, dropped and evaluation rows (at steps 0, 200 and 400).
+  CHECK(std::count(csv.begin(), csv.end(), '\n') == 1 + 8 + 3 + 3);
   CHECK(last_value(csv, "dropped_episodes") == "4");
   // The evaluation averaged the other episode only.
   CHECK(trainer.last_eval(ActingPolicy::planner).episodes == 2);
@@ -112,13 +113,33 @@ TEST_CASE("too many dropped episodes in a row stop the run with a clear error", 
   CHECK(trainer.state().dropped_episodes == 3);
 }
 
+namespace {
+// The checkpoint of one 300-step run (6 episodes stored), trained once per process and
+// loaded by every section: a run each would take minutes under the sanitizers.
+struct TrainedCheckpoint {
+  fs::path dir = temp_dir("faults_trained");
+  TrainedCheckpoint() {
+    Agent<kDims> agent(light_config(), 1000);
+    PointMass env;
+    TrainerConfig run = quiet_run(300);
+    run.eval_episodes = 0;
+    Trainer trainer(agent, env, env, run);
+    trainer.run();
+    save_training_checkpoint(agent, run, trainer.state(), dir / "c.bin");
+  }
+  ~TrainedCheckpoint() { fs::remove_all(dir); }
+};
+
+const fs::path& trained_checkpoint() {
+  static const TrainedCheckpoint trained;
+  static const fs::path path = trained.dir / "c.bin";
+  return path;
+}
+}  // namespace
+
 TEST_CASE("non-finite weights are restored from the last good state and counted", "[reliability]") {
   Agent<kDims> agent(light_config(), 1000);
-  PointMass env;
-  TrainerConfig run = quiet_run(300);
-  run.eval_episodes = 0;
-  Trainer trainer(agent, env, env, run);
-  trainer.run();  // stores 6 episodes; the last add_episode kept the good state
+  load_training_checkpoint(agent, trained_checkpoint());  // loading keeps the good state
   auto& m = agent.model();
   auto& learner = agent.learner();
   const nn::Arena<float> good_model = m.model_params(), good_policy = m.policy_params();

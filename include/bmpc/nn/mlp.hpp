@@ -165,6 +165,7 @@ class Mlp {
     ws.ping.resize(Index{max_hidden_width} * capacity);
     ws.pong.resize(Index{max_hidden_width} * capacity);
     ws.gemm.reserve(max_width, capacity, max_width);
+    for (std::size_t i = 0; i < num_layers; ++i) ws.gemm.prepare(widths[i + 1], widths[i]);
     return ws;
   }
 

@@ -1,0 +1,107 @@
+// One whole training step of the agent, as the trainer runs it on average after the seed
+// phase (docs/algorithm.md §4): an acting plan with exploration noise, one update at
+// batch 256, and every `reanalyze_interval`-th update (10) the lazy reanalysis of 60
+// observations — so a tenth of one per step. The buffer holds random episodes; the
+// work per step does not depend on what they contain.
+//
+// Sizes: bmpc-train's `cpu` preset at cartpole's (5/1) and walker's (24/6) observation and
+// action sizes, and the library's `small` and `1M` presets at walker's. Rows report
+// steps/s, GFLOP/s of the network products, and the machine's fp32 peak at the same
+// thread count (peak.hpp), measured in the same run.
+//
+//   bmpc_bench_training_step --benchmark_counters_tabular=true
+
+#include <benchmark/benchmark.h>
+
+#include <bmpc/bmpc.hpp>
+
+#include "../examples/mujoco/programs/presets.hpp"
+#include "peak.hpp"
+
+namespace {
+
+using namespace bmpc;
+using nn::Index;
+
+template <typename Net>
+double flops(Index columns) {
+  double f = 0;
+  for (std::size_t i = 0; i < Net::num_layers; ++i) f += 2.0 * Net::widths[i] * Net::widths[i + 1];
+  return f * static_cast<double>(columns);
+}
+
+// Network products of one plan of `observations` observations (docs/algorithm.md §3).
+template <typename M>
+double plan_flops(const MppiConfig& c, Index observations) {
+  const double per_sample = c.horizon * (flops<typename M::Dynamics>(1) + flops<typename M::Reward>(1)) +
+                            2 * flops<typename M::Value>(1);
+  const double prior = c.num_pi_trajs * c.horizon * (flops<typename M::Policy>(1) + flops<typename M::Dynamics>(1));
+  return observations *
+         (c.iterations_for(M::action_dim) * c.num_samples * per_sample + prior + flops<typename M::Encoder>(1));
+}
+
+// Network products of one update (TD target, model and policy forward + backward).
+template <typename M>
+double update_flops(Index h, Index b) {
+  const Index n = h * b;
+  const double td = flops<typename M::Encoder>((h + 1) * b) + flops<typename M::Policy>(n) +
+                    flops<typename M::Reward>(n) + flops<typename M::Dynamics>(n) + 2 * flops<typename M::Value>(n);
+  const double model = 3 * (flops<typename M::Encoder>(b) + flops<typename M::Dynamics>(n) +
+                            flops<typename M::Reward>(n) + 2 * flops<typename M::Value>(n));
+  return td + model + 3 * flops<typename M::Policy>(n);
+}
+
+template <Dims D>
+void BM_training_step(benchmark::State& state) {
+  const int threads = static_cast<int>(state.range(0));
+  ThreadPool pool(threads);
+  AgentConfig config;
+  config.episode_length = 500;
+  Agent<D> agent(config, 100'000, pool);
+  const AgentConfig& c = agent.config();
+
+  // Four random 500-step episodes with planned-looking records.
+  Rng rng(7);
+  Episode<D.obs, D.action> episode;
+  for (int e = 0; e < 4; ++e) {
+    episode.begin(Observation<D.obs>::Random());
+    for (int t = 0; t < c.episode_length; ++t) {
+      const Eigen::Matrix<float, D.action, 1> a = Eigen::Matrix<float, D.action, 1>::Random();
+      episode.append(Observation<D.obs>::Random(), a, 0.5f, a, Eigen::Matrix<float, D.action, 1>::Constant(0.3f),
+                     10.0f);
+    }
+    agent.add_episode(episode);
+  }
+  const Observation<D.obs> obs = Observation<D.obs>::Random();
+  for (int i = 0; i < c.reanalyze_interval; ++i) {  // warm-up: first plans and updates
+    agent.act(obs, {.first_step = i == 0});
+    agent.update();
+  }
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(agent.act(obs).action.data());
+    benchmark::DoNotOptimize(agent.update().model.total);
+  }
+
+  using M = typename Agent<D>::Model;
+  const double per_step =
+      plan_flops<M>(c.planner, 1) + update_flops<M>(c.planner.horizon, c.batch_size) +
+      plan_flops<M>(c.planner, Index{c.reanalyze_batch_size} * c.reanalyze_horizon) /
+          static_cast<double>(c.reanalyze_interval);
+  state.counters["steps/s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["GFLOP/s"] = benchmark::Counter(per_step / 1e9, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["peak"] = bench::fp32_peak_gflops(threads);
+  state.counters["threads"] = threads;
+}
+
+// Iterations are a multiple of the reanalysis interval, so each row holds whole cycles.
+#define BMPC_TRAINING_STEP(D, cycles)                                                                 \
+  BENCHMARK_TEMPLATE(BM_training_step, D)->Arg(1)->Arg(2)->Iterations(10 * (cycles))->UseRealTime() \
+      ->Unit(benchmark::kMillisecond)
+
+BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Arg(2)->Iterations(1);
+BMPC_TRAINING_STEP((programs::PresetCpu<5, 1>), 6);
+BMPC_TRAINING_STEP((programs::PresetCpu<24, 6>), 6);
+BMPC_TRAINING_STEP((PresetSmall<24, 6>), 3);
+BMPC_TRAINING_STEP((Preset1M<24, 6>), 2);
+
+}  // namespace
