@@ -16,6 +16,7 @@
 #include <bmpc/bmpc.hpp>
 #include <bmpc/planning/mppi.hpp>
 
+#include "flops.hpp"
 #include "peak.hpp"
 #include <chrono>
 #include <malloc.h>
@@ -25,13 +26,9 @@ namespace {
 
 using namespace bmpc;
 using nn::Index;
-
-template <typename Net>
-double flops(Index columns) {
-  double f = 0;
-  for (std::size_t i = 0; i < Net::num_layers; ++i) f += 2.0 * Net::widths[i] * Net::widths[i + 1];
-  return f * static_cast<double>(columns);
-}
+using bench::flops;
+using bench::plan_flops;
+using bench::update_flops;
 
 // Plain float GEMM (384 × 384) · (384 × 512 per thread), one slice per thread.
 double gemm_gflops(int threads) {
@@ -63,16 +60,6 @@ void report(benchmark::State& state, double flops_per_iteration, int threads) {
   state.counters["peak"] = bench::fp32_peak_gflops(threads);
   state.counters["gemm"] = gemm_gflops(threads);
   state.counters["threads"] = threads;
-}
-
-template <typename Model>
-double plan_flops(const MppiConfig& c, Index observations) {
-  using M = Model;
-  const double per_sample = c.horizon * (flops<typename M::Dynamics>(1) + flops<typename M::Reward>(1)) +
-                            2 * flops<typename M::Value>(1);
-  const double per_iteration = c.num_samples * per_sample;
-  const double prior = c.num_pi_trajs * c.horizon * (flops<typename M::Policy>(1) + flops<typename M::Dynamics>(1));
-  return observations * (c.iterations_for(M::action_dim) * per_iteration + prior + flops<typename M::Encoder>(1));
 }
 
 // A model with the initialisation of docs/algorithm.md §1.4.
@@ -129,7 +116,7 @@ void BM_update(benchmark::State& state) {
   config.discount = 0.99;
   M model(config, LearnerConfig{}, 1);
   const int h = 3;
-  const Index b = 256, n = h * b;
+  const Index b = 256;
   TrainingBatch<D, float> batch;
   batch.resize(h, b);
   batch.obs.setRandom();
@@ -140,14 +127,7 @@ void BM_update(benchmark::State& state) {
   for (auto _ : state) {
     benchmark::DoNotOptimize(model.update(batch).model.total);
   }
-  // TD target (inference), model forward + backward, policy forward + backward.
-  const double td = flops<typename M::Encoder>((h + 1) * b) + flops<typename M::Policy>(n) +
-                    flops<typename M::Reward>(n) + flops<typename M::Dynamics>(n) +
-                    2 * flops<typename M::Value>(n);
-  const double model_step = 3 * (flops<typename M::Encoder>(b) + flops<typename M::Dynamics>(n) +
-                                 flops<typename M::Reward>(n) + 2 * flops<typename M::Value>(n));
-  const double policy_step = 3 * flops<typename M::Policy>(n);
-  report(state, td + model_step + policy_step, 1);
+  report(state, update_flops<M>(h, b), 1);
 }
 
 template <Dims D>

@@ -11,6 +11,7 @@
 #include <bmpc/bmpc.hpp>
 #include <vector>
 
+#include "flops.hpp"
 #include "peak.hpp"
 
 namespace {
@@ -22,13 +23,6 @@ using Dynamics = Mlp<float, NormedLinear<Latent + Action, Hidden>, NormedLinear<
                      NormedLinear<Hidden, Latent, SimNorm<8>>>;
 using Dynamics1M = Dynamics<128, 384, 6>;
 using Dynamics5M = Dynamics<512, 512, 6>;
-
-template <typename Net>
-double forward_flops(Index batch) {
-  double f = 0;
-  for (std::size_t i = 0; i < Net::num_layers; ++i) f += 2.0 * Net::widths[i] * Net::widths[i + 1];
-  return f * static_cast<double>(batch);
-}
 
 void set_rate(benchmark::State& state, double flops_per_iteration) {
   state.counters["GFLOP/s"] = benchmark::Counter(flops_per_iteration / 1e9,
@@ -49,7 +43,7 @@ void BM_forward(benchmark::State& state) {
     net.forward(p.data(), x, y, ws);
     benchmark::DoNotOptimize(y.data());
   }
-  set_rate(state, forward_flops<Net>(batch));
+  set_rate(state, bench::flops<Net>(batch));
 }
 
 template <typename Net>
@@ -68,7 +62,7 @@ void BM_train(benchmark::State& state) {
     net.backward(p.data(), tape, dy, g.data(), dx);
     benchmark::DoNotOptimize(g.data());
   }
-  set_rate(state, 3.0 * forward_flops<Net>(batch));
+  set_rate(state, 3.0 * bench::flops<Net>(batch));
 }
 
 // The reference: the same chain of products with nothing else (no bias, norm, activation).
@@ -94,7 +88,7 @@ void BM_gemm(benchmark::State& state) {
     benchmark::DoNotOptimize(acts.back().data());
     benchmark::DoNotOptimize(d.front().data());
   }
-  set_rate(state, (Backward ? 3.0 : 1.0) * forward_flops<Net>(batch));
+  set_rate(state, (Backward ? 3.0 : 1.0) * bench::flops<Net>(batch));
 }
 
 #define BMPC_MLP_BENCH(Net)                                                              \

@@ -16,40 +16,15 @@
 #include <bmpc/bmpc.hpp>
 
 #include "../examples/mujoco/programs/presets.hpp"
+#include "flops.hpp"
 #include "peak.hpp"
 
 namespace {
 
 using namespace bmpc;
 using nn::Index;
-
-template <typename Net>
-double flops(Index columns) {
-  double f = 0;
-  for (std::size_t i = 0; i < Net::num_layers; ++i) f += 2.0 * Net::widths[i] * Net::widths[i + 1];
-  return f * static_cast<double>(columns);
-}
-
-// Network products of one plan of `observations` observations (docs/algorithm.md §3).
-template <typename M>
-double plan_flops(const MppiConfig& c, Index observations) {
-  const double per_sample = c.horizon * (flops<typename M::Dynamics>(1) + flops<typename M::Reward>(1)) +
-                            2 * flops<typename M::Value>(1);
-  const double prior = c.num_pi_trajs * c.horizon * (flops<typename M::Policy>(1) + flops<typename M::Dynamics>(1));
-  return observations *
-         (c.iterations_for(M::action_dim) * c.num_samples * per_sample + prior + flops<typename M::Encoder>(1));
-}
-
-// Network products of one update (TD target, model and policy forward + backward).
-template <typename M>
-double update_flops(Index h, Index b) {
-  const Index n = h * b;
-  const double td = flops<typename M::Encoder>((h + 1) * b) + flops<typename M::Policy>(n) +
-                    flops<typename M::Reward>(n) + flops<typename M::Dynamics>(n) + 2 * flops<typename M::Value>(n);
-  const double model = 3 * (flops<typename M::Encoder>(b) + flops<typename M::Dynamics>(n) +
-                            flops<typename M::Reward>(n) + 2 * flops<typename M::Value>(n));
-  return td + model + 3 * flops<typename M::Policy>(n);
-}
+using bench::plan_flops;
+using bench::update_flops;
 
 template <Dims D>
 void BM_training_step(benchmark::State& state) {
