@@ -120,22 +120,19 @@ double measure(int threads, Loop loop) {
   return total / seconds / 1e9;
 }
 
+// `loop` measured once per thread count and run, then cached (one cache per loop).
+template <auto Loop>
+double cached_peak(int threads) {
+  static std::map<int, double> cache;
+  auto [it, fresh] = cache.try_emplace(threads, 0.0);
+  if (fresh) it->second = measure(threads, Loop);
+  return it->second;
+}
+
 }  // namespace detail
 
-// Measured once per thread count and run, then cached.
-inline double fp32_peak_gflops(int threads) {
-  static std::map<int, double> cache;
-  auto [it, fresh] = cache.try_emplace(threads, 0.0);
-  if (fresh) it->second = detail::measure(threads, detail::fp32_loop);
-  return it->second;
-}
-
-inline double bf16_peak_gflops(int threads) {
-  static std::map<int, double> cache;
-  auto [it, fresh] = cache.try_emplace(threads, 0.0);
-  if (fresh) it->second = detail::measure(threads, detail::bf16_loop);
-  return it->second;
-}
+inline double fp32_peak_gflops(int threads) { return detail::cached_peak<detail::fp32_loop>(threads); }
+inline double bf16_peak_gflops(int threads) { return detail::cached_peak<detail::bf16_loop>(threads); }
 
 // The peak rows every benchmark program starts with (register them first), in
 // GFLOP/s per thread count: BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Arg(2)->Iterations(1).
