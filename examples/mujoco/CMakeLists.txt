@@ -116,6 +116,10 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     --task acrobot-swingup --preset cpu)
   set_tests_properties("bmpc-eval: checkpoint of another task" PROPERTIES FIXTURES_REQUIRED dmc_run
     PASS_REGULAR_EXPRESSION "error: .*(is not compiled for acrobot-swingup|holds an agent of)")
+  add_test(NAME "bmpc-train: SIGTERM stops at an episode end with a checkpoint"
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/stop_on_signal.sh $<TARGET_FILE:bmpc-train> ${run_dir}_signal)
+  set_tests_properties("bmpc-train: SIGTERM stops at an episode end with a checkpoint" PROPERTIES
+    PASS_REGULAR_EXPRESSION "PASS")
   # The later --task wins (scripts pass defaults that callers override).
   add_test(NAME "bmpc-train: unknown task lists the known ones" COMMAND bmpc-train --task pendulum-swingup
     --task cartpole-juggle)

@@ -405,3 +405,56 @@ TEST_CASE("resuming keeps exactly the metrics rows written before the checkpoint
   CHECK_THROWS_WITH(metrics_rows_up_to(header + "train,x1,1\n", at, "m.csv"),
                     Contains("m.csv: line 2 is not a metrics row"));
 }
+
+namespace {
+// A point mass that raises a stop request after a given number of steps, as a signal
+// handler would at any moment.
+struct StopsAfter : PointMass {
+  std::atomic<bool>* stop = nullptr;
+  long steps_left = -1;  // never
+  StepResult<4> step(const ActionVector<2>& a) {
+    if (--steps_left == 0) stop->store(true);
+    return PointMass::step(a);
+  }
+};
+}  // namespace
+
+TEST_CASE("a stop request ends the run at the episode end with a checkpoint, and resuming finishes it exactly",
+          "[reliability]") {
+  const fs::path dir = temp_dir("stop_request");
+  {
+    Agent<kDims> agent(light_config(), 400);
+    PointMass train_env, eval_env;
+    Trainer trainer(agent, train_env, eval_env, quiet_run(400, dir / "whole"));
+    trainer.run();
+  }
+  std::atomic<bool> stop{false};
+  {
+    Agent<kDims> agent(light_config(), 400);
+    StopsAfter train_env, eval_env;
+    train_env.stop = &stop;
+    train_env.steps_left = 230;  // inside the fifth episode (50 steps each), between checkpoints
+    TrainerConfig run = quiet_run(400, dir / "stopped");
+    run.stop_requested = &stop;
+    Trainer trainer(agent, train_env, eval_env, run);
+    trainer.run();
+    CHECK(trainer.state().step == 250);
+    CHECK(load_training_checkpoint(agent, trainer.checkpoint_path()).step == 250);
+  }
+  {
+    stop = false;
+    Agent<kDims> agent(light_config(), 400);
+    PointMass train_env, eval_env;
+    TrainerConfig run = quiet_run(400, dir / "stopped");
+    run.stop_requested = &stop;
+    Trainer trainer(agent, train_env, eval_env, run);
+    trainer.resume(trainer.checkpoint_path());
+    trainer.run();
+    CHECK(trainer.state().step == 400);
+  }
+  CHECK(read_text(dir / "stopped" / "metrics.csv") == read_text(dir / "whole" / "metrics.csv"));
+  const bool same_checkpoint =
+      read_text(dir / "stopped" / "checkpoint.bin") == read_text(dir / "whole" / "checkpoint.bin");
+  CHECK(same_checkpoint);
+  fs::remove_all(dir);
+}

@@ -108,7 +108,12 @@ TEST_CASE("SIGKILL at random moments and inside saves never loses the checkpoint
       break;
     }
     ::kill(pid, SIGKILL);
-    REQUIRE(wait_for(pid) == -SIGKILL);
+    // The process may have finished between the last look and the kill.
+    if ((code = wait_for(pid)) == 0) {
+      finished = true;
+      break;
+    }
+    REQUIRE(code == -SIGKILL);
     ++kills;
     if (fs::exists(run / "checkpoint.bin.tmp")) ++inside_saves;
     // The latest or the previous checkpoint is there and loads, and it never goes back.

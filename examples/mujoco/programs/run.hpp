@@ -11,6 +11,7 @@
 #include "dmc/control_env.hpp"
 #include "programs/options.hpp"
 #include "programs/presets.hpp"
+#include "programs/stop_signal.hpp"
 
 namespace programs {
 
@@ -46,6 +47,7 @@ int train(const TrainOptions& o) {
   run.output_dir = o.out;
   run.checkpoint_every = o.checkpoint_every;
   run.stop_at = o.stop_at;
+  run.stop_requested = &stop_requested;
   run.env_seed = static_cast<std::uint64_t>(o.seed) * 1'000'003ull;
   run.progress_is_terminal = isatty(fileno(stdout)) != 0;
   run.progress_interval = 15.0;
@@ -62,6 +64,7 @@ int train(const TrainOptions& o) {
                 static_cast<long long>(trainer.state().step), o.steps);
     return 0;
   }
+  stop_on_signals();
   trainer.run();
   if (trainer.state().step < o.steps) {
     std::printf("stopped at step %lld of %ld; continue with --resume %s\n",
@@ -72,7 +75,7 @@ int train(const TrainOptions& o) {
   }
   std::printf("metrics: %s\ncheckpoint: %s\npolicy: %s\n", trainer.metrics_path().c_str(),
               trainer.checkpoint_path().c_str(), trainer.policy_path().c_str());
-  return 0;
+  return trainer.state().step < o.steps && stop_requested.load() ? stopped_exit_code() : 0;
 }
 
 // Mean and standard deviation of `episodes` returns of `decide(obs, first_step)`.

@@ -5,6 +5,7 @@
 /// periodic evaluation of the MPC and the network policy, metrics in CSV, a progress
 /// line, checkpoints (with an exported policy beside each) and resume.
 
+#include <atomic>
 #include <charconv>
 #include <chrono>
 #include <cmath>
@@ -73,6 +74,10 @@ struct TrainerConfig {
   bool checkpoint_buffer = true; ///< include the replay buffer (needed to resume)
   bool export_policy = true;     ///< write policy.bin (export_policy) beside every checkpoint
   long stop_at = -1;             ///< stop at the first episode end at or after this step
+  /// Polled at every episode end: once it reads true the run stops there, with a
+  /// checkpoint, as with stop_at. Setting it is async-signal-safe, so a SIGINT or
+  /// SIGTERM handler can end a run without losing its progress. Not owned.
+  const std::atomic<bool>* stop_requested = nullptr;
   std::uint64_t env_seed = 0;    ///< training episode e resets with env_seed + e
   std::FILE* progress = stdout;  ///< nullptr: quiet
   bool progress_is_terminal = false;  ///< rewrite one line (carriage return) instead of printing lines
@@ -282,7 +287,7 @@ class Trainer {
     last_checkpoint_ = state_.step;
   }
 
-  /// Runs until total_steps (or stop_at), whole episodes at a time. A run resumed from
+  /// Runs until total_steps (or stop_at, or a stop request), whole episodes at a time. A run resumed from
   /// its final checkpoint has nothing left to do.
   void run() {
     if (state_.step >= config_.total_steps) return;
@@ -290,7 +295,7 @@ class Trainer {
     start_ = Clock::now();
     start_step_ = state_.step;
     const long seed_steps = agent_.config().seed_steps;
-    while (state_.step < config_.total_steps && !(config_.stop_at >= 0 && state_.step >= config_.stop_at)) {
+    while (state_.step < config_.total_steps && !stopping()) {
       if (state_.step >= state_.next_eval) evaluate_all();
       run_episode(seed_steps);
       // The last episode's checkpoint is the final one, written after the final evaluation.
@@ -346,6 +351,12 @@ class Trainer {
            policy_std = 0, kl = 0, plan_seconds = 0;
     long updates = 0, policy_updates = 0, plans = 0;
   };
+
+  // Whether the run stops at this episode end (stop_at reached or a stop requested).
+  bool stopping() const noexcept {
+    return (config_.stop_at >= 0 && state_.step >= config_.stop_at) ||
+           (config_.stop_requested != nullptr && config_.stop_requested->load());
+  }
 
   static EvalResult summarize(const std::vector<double>& r) {
     EvalResult out;
