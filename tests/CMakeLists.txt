@@ -21,8 +21,12 @@ if(BMPC_SANITIZE)
 endif()
 
 # One executable per folder of tests; every Catch2 test case becomes a ctest test.
+# Each executable compiles as one unity file: its sources mostly instantiate the same
+# agents, which then compile once instead of once per file (an agent is most of a test
+# file's compile time; docs/performance.md, "Build time").
 function(bmpc_add_test name)
   add_executable(${name} ${ARGN} $<TARGET_OBJECTS:bmpc_test_main>)
+  set_target_properties(${name} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
   target_link_libraries(${name} PRIVATE bmpc_test_options)
   catch_discover_tests(${name} TEST_PREFIX "${name}: " ${bmpc_test_spec})
 endfunction()
@@ -44,6 +48,8 @@ find_package(nlohmann_json 3 REQUIRED)
 bmpc_add_test(model_tests model/golden_test.cpp model/tdmpc2_golden_test.cpp model/learner_test.cpp
   model/recipes_test.cpp)
 target_link_libraries(model_tests PRIVATE nlohmann_json::nlohmann_json Threads::Threads)
+# Each golden test has its own sizes and helpers of the same names: nothing to share.
+set_target_properties(model_tests PROPERTIES UNITY_BUILD OFF)
 target_compile_definitions(model_tests PRIVATE
   BMPC_GOLDEN_FILE="${CMAKE_CURRENT_SOURCE_DIR}/data/bmpc_tiny.json"
   BMPC_TDMPC2_GOLDEN_FILE="${CMAKE_CURRENT_SOURCE_DIR}/data/tdmpc2_tiny.json")
@@ -134,10 +140,9 @@ bmpc_add_test(planning_tests planning/mppi_test.cpp)
 target_link_libraries(planning_tests PRIVATE Threads::Threads)
 
 bmpc_add_test(env_tests env/environment_test.cpp buffer/replay_buffer_test.cpp)
-bmpc_add_test(agent_tests agent/agent_test.cpp agent/trainer_test.cpp io/config_text_test.cpp)
+bmpc_add_test(agent_tests agent/agent_test.cpp agent/trainer_test.cpp io/config_text_test.cpp
+  agent/recipes_agent_test.cpp agent/episodic_test.cpp)
 bmpc_add_test(deploy_tests deploy/deploy_test.cpp)
-bmpc_add_test(recipes_tests agent/recipes_agent_test.cpp agent/episodic_test.cpp)
-target_link_libraries(recipes_tests PRIVATE Threads::Threads)
 target_link_libraries(deploy_tests PRIVATE Threads::Threads)
 target_link_libraries(agent_tests PRIVATE Threads::Threads)
 # Learning runs only: none of them runs in the sanitizer build.

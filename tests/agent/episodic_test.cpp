@@ -38,7 +38,7 @@ struct Corridor {
   }
 };
 
-constexpr Dims kDims{.obs = 2, .action = 1, .latent = 16, .mlp = 32, .enc = 16};
+constexpr Dims kCorridorDims{.obs = 2, .action = 1, .latent = 16, .mlp = 32, .enc = 16};
 
 AgentConfig corridor_config() {
   AgentConfig c = test::light_config();
@@ -67,7 +67,7 @@ double learned_value(A& agent, int x) {
 TEST_CASE("a termination without the episodic option is refused with a sentence naming it", "[episodic]") {
   AgentConfig config = corridor_config();
   config.model.episodic = false;
-  Agent<kDims> agent(config, 300);
+  Agent<kCorridorDims> agent(config, 300);
   Corridor env;
   TrainerConfig run;
   run.total_steps = 300;
@@ -79,7 +79,7 @@ TEST_CASE("a termination without the episodic option is refused with a sentence 
 }
 
 TEST_CASE("the termination flag is stored, sampled and learned from", "[episodic][slow]") {
-  Agent<kDims> agent(corridor_config(), 3000);
+  Agent<kCorridorDims> agent(corridor_config(), 3000);
   Corridor env;
   TrainerConfig run;
   run.total_steps = 3000;
