@@ -96,15 +96,19 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
   # ends and stops at episode ends (pendulum: 500 agent steps); the first run stops
   # after the seed phase and its pretraining, the resume trains one episode.
   set(run_dir ${CMAKE_CURRENT_BINARY_DIR}/program_test)
+  # A light planner and batch (the settings on the command line): the programs' paths
+  # in seconds; the spec's settings are the default and are tested in the library's tests.
+  set(light --planner.num_samples 64 --planner.num_elites 8 --planner.num_pi_trajs 4 --planner.iterations 2
+    --batch_size 32 --reanalyze_batch_size 4)
   # Fresh folders: a resume continues whatever metrics.csv its folder holds.
   add_test(NAME "bmpc-train: fresh folders" COMMAND ${CMAKE_COMMAND} -E rm -rf ${run_dir} ${run_dir}_resumed
     ${run_dir}_tdmpc2)
   set_tests_properties("bmpc-train: fresh folders" PROPERTIES FIXTURES_SETUP dmc_folders)
-  add_test(NAME "bmpc-train: short run" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1
+  add_test(NAME "bmpc-train: short run" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1 ${light}
     --steps 1000 --stop-at 500 --seed-steps 500 --eval-every 500 --eval-episodes 1 --out ${run_dir})
   set_tests_properties("bmpc-train: short run" PROPERTIES FIXTURES_SETUP dmc_run FIXTURES_REQUIRED dmc_folders
     PASS_REGULAR_EXPRESSION "stopped at step 500 of 1000; continue with --resume")
-  add_test(NAME "bmpc-train: resume" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1
+  add_test(NAME "bmpc-train: resume" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1 ${light}
     --steps 1000 --seed-steps 500 --eval-every 500 --eval-episodes 1 --out ${run_dir}_resumed
     --resume ${run_dir}/checkpoint.bin)
   set_tests_properties("bmpc-train: resume" PROPERTIES FIXTURES_REQUIRED dmc_run
@@ -120,14 +124,36 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/stop_on_signal.sh $<TARGET_FILE:bmpc-train> ${run_dir}_signal)
   set_tests_properties("bmpc-train: SIGTERM stops at an episode end with a checkpoint" PROPERTIES
     PASS_REGULAR_EXPRESSION "PASS")
+  add_test(NAME "bmpc-train: a config.toml replays its run"
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/config_replay.sh $<TARGET_FILE:bmpc-train> ${run_dir}_config ${light})
+  set_tests_properties("bmpc-train: a config.toml replays its run" PROPERTIES PASS_REGULAR_EXPRESSION "PASS")
+  add_test(NAME "bmpc-train: --help lists every setting with its default" COMMAND bmpc-train --help)
+  set_tests_properties("bmpc-train: --help lists every setting with its default" PROPERTIES PASS_REGULAR_EXPRESSION
+    "--config.*--version.*--model.discount=-1.0.*--learner.lr=3e-04.*--planner.num_samples=512.*--batch_size=256.*--trainer.export_policy=true")
+  # Exit code 2: a command line that is not valid (a value, or a combination the
+  # configuration's validation rejects).
+  add_test(NAME "bmpc-train: a setting's value that is not valid" COMMAND ${CMAKE_COMMAND}
+    "-DCOMMAND=$<TARGET_FILE:bmpc-train>|--task|pendulum-swingup|--learner.value_target|q_max" -DEXPECT_CODE=2
+    "-DEXPECT_ERROR=error: the command line: 'agent.learner.value_target = \"q_max\"' is not a valid value"
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/exit_code.cmake)
+  add_test(NAME "bmpc-train: an impossible combination is rejected with its reason" COMMAND ${CMAKE_COMMAND}
+    "-DCOMMAND=$<TARGET_FILE:bmpc-train>|--task|pendulum-swingup|--planner.num_elites|1000" -DEXPECT_CODE=2
+    "-DEXPECT_ERROR=error: MppiConfig: num_elites (1000) must not exceed num_samples (512)"
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/exit_code.cmake)
+  add_test(NAME "bmpc-train: --version" COMMAND bmpc-train --version)
+  set_tests_properties("bmpc-train: --version" PROPERTIES PASS_REGULAR_EXPRESSION "^bmpc ${PROJECT_VERSION}")
   # The later --task wins (scripts pass defaults that callers override).
   add_test(NAME "bmpc-train: unknown task lists the known ones" COMMAND bmpc-train --task pendulum-swingup
     --task cartpole-juggle)
   set_tests_properties("bmpc-train: unknown task lists the known ones" PROPERTIES
     PASS_REGULAR_EXPRESSION "error: unknown task 'cartpole-juggle'; known tasks: pendulum-swingup, .*hopper-hop")
-  add_test(NAME "bmpc-train: preset not compiled" COMMAND bmpc-train --task pendulum-swingup --preset 7m)
-  set_tests_properties("bmpc-train: preset not compiled" PROPERTIES
-    PASS_REGULAR_EXPRESSION "error: preset '7m' is not compiled for pendulum-swingup with the recipe bmpc; compiled: cpu")
+  add_test(NAME "bmpc-train: preset not compiled says how to build it" COMMAND bmpc-train --task pendulum-swingup
+    --preset 5m)
+  set_tests_properties("bmpc-train: preset not compiled says how to build it" PROPERTIES PASS_REGULAR_EXPRESSION
+    "error: preset '5m' is not compiled for pendulum-swingup with the recipe bmpc; compiled: cpu. Build it with: cmake -S . -B build -DBMPC_DMC_PRESETS=5m -DBMPC_DMC_SIZES=3x1 -DBMPC_DMC_RECIPES=bmpc")
+  add_test(NAME "bmpc-train: unknown preset" COMMAND bmpc-train --task pendulum-swingup --preset 7m)
+  set_tests_properties("bmpc-train: unknown preset" PROPERTIES
+    PASS_REGULAR_EXPRESSION "error: unknown preset '7m'; presets: cpu, small, 1m, 5m")
   add_test(NAME "bmpc-train: unknown recipe lists the known ones" COMMAND bmpc-train --task pendulum-swingup
     --recipe tdmpc3)
   set_tests_properties("bmpc-train: unknown recipe lists the known ones" PROPERTIES
@@ -135,7 +161,7 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
   if("tdmpc2" IN_LIST BMPC_DMC_RECIPES)
     # The TD-MPC2 recipe through the program, and its checkpoint through bmpc-eval.
     add_test(NAME "bmpc-train: the tdmpc2 recipe" COMMAND bmpc-train --task pendulum-swingup --preset cpu
-      --recipe tdmpc2 --threads 1 --steps 1000 --seed-steps 500 --eval-every 1000 --eval-episodes 1
+      --recipe tdmpc2 --threads 1 ${light} --steps 1000 --seed-steps 500 --eval-every 1000 --eval-episodes 1
       --out ${run_dir}_tdmpc2)
     set_tests_properties("bmpc-train: the tdmpc2 recipe" PROPERTIES FIXTURES_SETUP dmc_tdmpc2 FIXTURES_REQUIRED dmc_folders
       PASS_REGULAR_EXPRESSION "tdmpc2 on pendulum-swingup.*final evaluation: MPC policy")

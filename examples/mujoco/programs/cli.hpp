@@ -1,41 +1,174 @@
 #pragma once
 // The command lines of bmpc-train and bmpc-eval; shared by the programs and the
-// command-line fuzzer.
+// command-line fuzzer. Exit codes of both programs: 0 done, 1 an error while running
+// (its message on stderr), 2 a command line that is not valid, 128 + N a training run
+// stopped by signal N with a checkpoint (docs/mujoco.md).
 
 #include <CLI/CLI.hpp>
 
+#include <bmpc/io/config_text.hpp>
+#include <bmpc/version.hpp>
+
+#include <fstream>
+#include <iterator>
+#include <set>
 #include <string>
+#include <type_traits>
 
 #include "programs/options.hpp"
 
 namespace programs {
+
+inline constexpr int kExitError = 1;
+inline constexpr int kExitUsage = 2;
+
+inline std::string version_text() {
+  return "bmpc " + std::to_string(bmpc::version_major) + "." + std::to_string(bmpc::version_minor) + "." +
+         std::to_string(bmpc::version_patch);
+}
+
+// Parses the command line; returns -1 to go on, or the exit code (0 after --help or
+// --version, kExitUsage for an invalid command line, with CLI11's message).
+inline int parse_command_line(CLI::App& app, int argc, char** argv) {
+  app.set_version_flag("--version", version_text());
+  try {
+    app.parse(argc, argv);
+    return -1;
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : kExitUsage;
+  }
+}
+
+// A run's whole configuration as config.toml holds it: [agent] and [trainer].
+struct RunConfig {
+  bmpc::AgentConfig agent;
+  bmpc::TrainerConfig trainer;
+  template <typename V>
+  void visit_fields(V&& v) {
+    bmpc::io::visit_prefixed(agent, v, "agent.");
+    bmpc::io::visit_prefixed(trainer, v, "trainer.");
+  }
+};
+
+namespace detail {
+
+// Settings that bmpc-train's own options own (--seed sets two of them, the task's
+// episode length is fixed): they get no --<key> option.
+inline const std::set<std::string, std::less<>>& owned_settings() {
+  static const std::set<std::string, std::less<>> owned = {
+      "agent.recipe", "agent.seed", "agent.seed_steps", "agent.episode_length", "agent.model.episodic",
+      "trainer.task", "trainer.preset", "trainer.total_steps", "trainer.eval_every", "trainer.eval_episodes",
+      "trainer.checkpoint_every", "trainer.env_seed"};
+  return owned;
+}
+
+// Adds one option per setting of a configuration: --planner.num_samples for
+// agent.planner.num_samples, --trainer.export_policy for trainer.export_policy; the
+// default shown is the spec's. A given value is kept as TOML text and checked when the
+// settings are applied (resolve_run).
+struct SettingOptions {
+  CLI::App& app;
+  TrainOptions& o;
+  template <typename T>
+  void field(std::string_view name, T& value, const char* help) {
+    const std::string key(name);
+    if (owned_settings().count(key) != 0) return;
+    const std::string option = key.rfind("agent.", 0) == 0 ? key.substr(6) : key;
+    const std::string group = option.find('.') == std::string::npos ? "agent" : option.substr(0, option.find('.'));
+    auto* opt = app.add_option_function<std::string>(
+        "--" + option,
+        [&settings = o.settings, key](const std::string& raw) {
+          constexpr bool text = std::is_same_v<T, std::string> || bmpc::io::detail::NamedEnum<T>;
+          settings.emplace_back(key, text ? bmpc::io::detail::quote(raw) : raw);
+        },
+        help);
+    bmpc::io::detail::Writer line;  // "k = value\n"
+    line.field("k", value, help);
+    std::string shown = line.text.substr(4, line.text.size() - 5);
+    if (shown.size() >= 2 && shown.front() == '"') shown = shown.substr(1, shown.size() - 2);
+    opt->default_str(shown)->type_name("")->group("settings: " + group);
+  }
+};
+
+}  // namespace detail
+
+// Ranges with readable messages ("not in range 1 to 1099511627776").
+inline const CLI::Range kPositive(1L, 1L << 40);
+inline const CLI::Range kNonNegative(0L, 1L << 40);
 
 // bmpc-train's options. A later value wins, so that scripts can pass defaults and their
 // callers override them.
 inline void add_train_options(CLI::App& app, TrainOptions& o, bool& list) {
   app.option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   app.add_option("--task", o.task, "task name, e.g. cartpole-swingup (see --list)")->capture_default_str();
-  app.add_option("--steps", o.steps, "agent steps (each is 2 control steps)")->capture_default_str()->check(CLI::PositiveNumber);
-  app.add_option("--seed", o.seed, "seed of the agent and the environment")->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("--steps", o.steps, "agent steps (each is 2 control steps)")->capture_default_str()->check(kPositive);
+  app.add_option("--seed", o.seed, "seed of the agent and the environment")->capture_default_str()->check(kNonNegative);
   app.add_option("--preset", o.preset, "model size: cpu, small, 1m or 5m")->capture_default_str();
   app.add_option("--recipe", o.recipe, "learning recipe: bmpc, tdmpc2, variant1, variant2, variant3, variant3_released")
       ->capture_default_str();
   app.add_flag("--episodic", o.episodic, "learn terminations (tasks that terminate turn it on by themselves)");
   app.add_option("--threads", o.threads, "planner threads")->capture_default_str()->check(CLI::Range(1, 256));
-  app.add_option("--eval-every", o.eval_every, "steps between evaluations")->capture_default_str()->check(CLI::PositiveNumber);
-  app.add_option("--eval-episodes", o.eval_episodes, "episodes per evaluation")->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("--eval-every", o.eval_every, "steps between evaluations")->capture_default_str()->check(kPositive);
+  app.add_option("--eval-episodes", o.eval_episodes, "episodes per evaluation")->capture_default_str()->check(kNonNegative);
   app.add_option("--checkpoint-every", o.checkpoint_every, "steps between checkpoints (0: at the end only)")
-      ->capture_default_str()->check(CLI::NonNegativeNumber);
+      ->capture_default_str()->check(kNonNegative);
   app.add_option("--seed-steps", o.seed_steps, "random-action steps before the first update (-1: max(1000, 5 x episode length) = 2500)")
       ->capture_default_str()->check(CLI::Range(-1L, 1L << 40));
   app.add_option("--stop-at", o.stop_at, "stop (with a checkpoint) at the first episode end at or after this step")
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
   app.add_flag("--no-timing", o.no_timing,
                "leave plan_ms, steps_per_s and wall_s empty in metrics.csv: the same seed and threads then "
                "write the same file");
   app.add_option("--out", o.out, "output folder (default out/<task>-<preset>-s<seed>)");
   app.add_option("--resume", o.resume, "continue from this checkpoint")->check(CLI::ExistingFile);
+  app.add_option("--config", o.config,
+                 "replay a run's config.toml: its settings are the defaults of every option not given")
+      ->check(CLI::ExistingFile);
   app.add_flag("--list", list, "list the tasks and compiled presets, then exit");
+  // Every other run-time setting of the agent, its model, learner and planner, and of
+  // the trainer, named as in config.toml.
+  RunConfig defaults;
+  defaults.visit_fields(detail::SettingOptions{app, o});
+}
+
+// Merges bmpc-train's command line into o.agent and o.trainer: the spec's defaults with
+// the recipe's switches, or the file of --config (as it is: its resolved values too);
+// then the options that were given (every one without --config); then the --<key>
+// settings. Throws bmpc::ConfigError naming a setting whose value is not valid; the
+// agent's and trainer's own validation runs when they are built.
+inline void resolve_run(const CLI::App& app, TrainOptions& o) {
+  RunConfig run;
+  const bool from_file = !o.config.empty();
+  if (from_file) {
+    std::ifstream in(o.config, std::ios::binary);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (!in.good() && !in.eof()) throw bmpc::ConfigError(o.config.string() + ": cannot be read");
+    bmpc::io::config_from_text(text, run, o.config.string());
+  }
+  auto take = [&](const char* option) { return !from_file || app.count(option) > 0; };
+  if (take("--recipe")) run.agent = bmpc::apply_recipe(run.agent, recipe_named(o.recipe));
+  if (take("--task")) run.trainer.task = o.task;
+  if (take("--preset")) run.trainer.preset = o.preset;
+  if (take("--steps")) run.trainer.total_steps = o.steps;
+  if (take("--seed")) {
+    run.agent.seed = static_cast<std::uint64_t>(o.seed);
+    run.trainer.env_seed = static_cast<std::uint64_t>(o.seed) * 1'000'003ull;
+  }
+  if (take("--seed-steps")) run.agent.seed_steps = o.seed_steps;
+  if (take("--eval-every")) run.trainer.eval_every = o.eval_every;
+  if (take("--eval-episodes")) run.trainer.eval_episodes = o.eval_episodes;
+  if (take("--checkpoint-every")) run.trainer.checkpoint_every = o.checkpoint_every;
+  if (take("--episodic")) run.agent.model.episodic = o.episodic;
+  std::string given;
+  for (const auto& [key, value] : o.settings) given += key + " = " + value + "\n";
+  bmpc::io::config_from_text(given, run, "the command line");
+  o.agent = run.agent;
+  o.trainer = run.trainer;
+  o.task = run.trainer.task;
+  o.preset = run.trainer.preset;
+  o.recipe = names(run.agent.recipe)[static_cast<std::size_t>(run.agent.recipe)];
+  o.steps = run.trainer.total_steps;
+  o.seed = static_cast<long>(run.agent.seed);
 }
 
 // bmpc-eval's options.
@@ -45,7 +178,7 @@ inline void add_eval_options(CLI::App& app, EvalOptions& o) {
       ->required()->check(CLI::ExistingFile);
   app.add_option("--task", o.task, "task (default: the one the checkpoint records)");
   app.add_option("--preset", o.preset, "model preset (default: the compiled one of the file's sizes)");
-  app.add_option("--episodes", o.episodes, "episodes per policy")->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--episodes", o.episodes, "episodes per policy")->capture_default_str()->check(kPositive);
   app.add_option("--threads", o.threads, "planner threads")->capture_default_str()->check(CLI::Range(1, 256));
 }
 

@@ -16,7 +16,7 @@ int main(int argc, char** argv) {
   programs::EvalOptions o;
   CLI::App app{"Evaluates a bmpc-train checkpoint with the MPC policy and the network policy."};
   programs::add_eval_options(app, o);
-  CLI11_PARSE(app, argc, argv);
+  if (const int code = programs::parse_command_line(app, argc, argv); code >= 0) return code;
 
   try {
     const bmpc::io::CheckpointReader file(o.checkpoint);
@@ -25,19 +25,19 @@ int main(int argc, char** argv) {
     if (file.has("trainer.step")) file.read_values("trainer.step", &o.step, 1);
     if (o.task.empty()) {
       std::fprintf(stderr, "error: %s records no task; give --task\n", o.checkpoint.c_str());
-      return 2;
+      return programs::kExitUsage;
     }
     const dmc::TaskInfo task = dmc::task_info(o.task);  // throws for an unknown task
     if (task.obs_dim != dims.obs || task.action_dim != dims.action) {
       std::fprintf(stderr, "error: %s holds an agent of obs %d, action %d; %s has obs %d, action %d\n",
                    o.checkpoint.c_str(), dims.obs, dims.action, o.task.c_str(), task.obs_dim, task.action_dim);
-      return 1;
+      return programs::kExitError;
     }
     const auto& instance = programs::find_instance(dims, o.preset);
     o.preset = instance.preset;
     return instance.evaluate(o);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
-    return 1;
+    return programs::kExitError;
   }
 }

@@ -2,11 +2,14 @@
 // What bmpc-train and bmpc-eval ask of an agent instantiation, and the table of
 // instantiations (one per task size and model preset, each compiled in its own file).
 
+#include <bmpc/agent/config.hpp>
+#include <bmpc/agent/trainer_config.hpp>
 #include <bmpc/model/dims.hpp>
 #include <bmpc/model/recipe.hpp>
 
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace programs {
@@ -27,6 +30,13 @@ struct TrainOptions {
   bool no_timing = false;  // leave the timing columns of metrics.csv empty (reproducible files)
   std::filesystem::path out;
   std::filesystem::path resume;
+  std::filesystem::path config;  // a config.toml to replay (--config)
+  // Settings given as --<key> <value>: config.toml's key ("agent.planner.num_samples")
+  // and the value as TOML text, in the order given.
+  std::vector<std::pair<std::string, std::string>> settings;
+  // The run's configuration once resolve_run() has merged all of the above.
+  bmpc::AgentConfig agent;
+  bmpc::TrainerConfig trainer;
 };
 
 struct EvalOptions {

@@ -15,14 +15,6 @@
 
 namespace programs {
 
-inline bmpc::AgentConfig agent_config(long seed, long seed_steps = -1) {
-  bmpc::AgentConfig config;
-  config.seed_steps = seed_steps;
-  config.episode_length = dmc::kAgentStepsPerEpisode;
-  config.seed = static_cast<std::uint64_t>(seed);
-  return config;
-}
-
 inline void print_eval(const char* what, const bmpc::EvalResult& mpc, const bmpc::EvalResult& policy) {
   std::printf("%s: MPC policy %.1f ± %.1f, network policy %.1f ± %.1f (%d episodes each)\n", what, mpc.mean,
               mpc.std, policy.mean, policy.std, mpc.episodes);
@@ -33,22 +25,16 @@ int train(const TrainOptions& o) {
   using Env = dmc::DmcEnv<Obs, Act>;
   Env train_env = dmc::make_dmc_env<Obs, Act>(o.task);
   Env eval_env = dmc::make_dmc_env<Obs, Act>(o.task);
-  const bmpc::Recipe recipe = recipe_named(o.recipe);
-  bmpc::AgentConfig config = bmpc::apply_recipe(agent_config(o.seed, o.seed_steps), recipe);
-  config.model.episodic = o.episodic || dmc::task_info(o.task).terminates;
+  bmpc::AgentConfig config = o.agent;
+  config.model.episodic = config.model.episodic || dmc::task_info(o.task).terminates;
+  config.episode_length = dmc::kAgentStepsPerEpisode;  // the task's time limit
   bmpc::ThreadPool pool(o.threads);
-  auto agent = std::make_unique<bmpc::Agent<D>>(config, o.steps, pool);
+  auto agent = std::make_unique<bmpc::Agent<D>>(config, o.trainer.total_steps, pool);
 
-  bmpc::TrainerConfig run;
-  run.task = o.task;
-  run.total_steps = o.steps;
-  run.eval_every = o.eval_every;
-  run.eval_episodes = o.eval_episodes;
+  bmpc::TrainerConfig run = o.trainer;
   run.output_dir = o.out;
-  run.checkpoint_every = o.checkpoint_every;
   run.stop_at = o.stop_at;
   run.stop_requested = &stop_requested;
-  run.env_seed = static_cast<std::uint64_t>(o.seed) * 1'000'003ull;
   run.progress_is_terminal = isatty(fileno(stdout)) != 0;
   run.progress_interval = 15.0;
   run.timing_columns = !o.no_timing;

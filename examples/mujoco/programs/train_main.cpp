@@ -12,7 +12,7 @@ int main(int argc, char** argv) {
   bool list = false;
   CLI::App app{"Trains a BMPC agent on a MuJoCo DeepMind Control task (500 agent steps per episode)."};
   programs::add_train_options(app, o, list);
-  CLI11_PARSE(app, argc, argv);
+  if (const int code = programs::parse_command_line(app, argc, argv); code >= 0) return code;
 
   try {
     if (list) {
@@ -28,13 +28,24 @@ int main(int argc, char** argv) {
       }
       return 0;
     }
-    const auto& instance = programs::find_instance(o.task, o.preset, programs::recipe_named(o.recipe));
+    // A configuration that is not valid (a value, a combination, a task, preset or
+    // recipe that is unknown or not compiled) is a usage error, found before anything starts.
+    const programs::Instance* instance = nullptr;
+    try {
+      programs::resolve_run(app, o);
+      (void)o.agent.resolved(o.trainer.total_steps);
+      o.trainer.validate();
+      instance = &programs::find_instance(o.task, o.preset, o.agent.recipe);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "error: %s\n", e.what());
+      return programs::kExitUsage;
+    }
     if (o.out.empty()) {
       o.out = "out/" + o.task + "-" + o.preset + (o.recipe == "bmpc" ? "" : "-" + o.recipe) + "-s" + std::to_string(o.seed);
     }
-    return instance.train(o);
+    return instance->train(o);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
-    return 1;
+    return programs::kExitError;
   }
 }
