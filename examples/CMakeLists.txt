@@ -43,6 +43,13 @@ endif()
 
 endif()
 
+if(BMPC_BUILD_TESTS)
+  get_directory_property(example_tests TESTS)
+  if(example_tests)
+    set_tests_properties(${example_tests} PROPERTIES LABELS example)
+  endif()
+endif()
+
 # DeepMind Control tasks in MuJoCo, and the bmpc-train / bmpc-eval programs.
 option(BMPC_BUILD_MUJOCO "Build the MuJoCo tasks and bmpc-train / bmpc-eval (needs libmujoco-dev)" ON)
 if(BMPC_BUILD_MUJOCO)

@@ -8,35 +8,48 @@ add_library(bmpc_test_options INTERFACE)
 target_compile_options(bmpc_test_options INTERFACE -Wall -Wextra -Wpedantic)
 target_link_libraries(bmpc_test_options INTERFACE bmpc::bmpc bmpc_build_options Catch2::Catch2)
 target_include_directories(bmpc_test_options INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+if(BMPC_SANITIZE)
+  target_compile_definitions(bmpc_test_options INTERFACE BMPC_TEST_UNDER_SANITIZERS=1)
+endif()
 
 add_library(bmpc_test_main OBJECT support/catch_main.cpp)
 target_link_libraries(bmpc_test_main PRIVATE Catch2::Catch2)
+# Catch2's runner is not under test and not hot: unoptimised and uninstrumented, it
+# compiles in a fraction of the time (the sanitizers still check the tests' code).
+target_compile_options(bmpc_test_main PRIVATE -O0 $<$<BOOL:${BMPC_SANITIZE}>:-fno-sanitize=all>)
 
+# ctest labels: `unit` (seconds each: ctest -L unit), `slow` (the test cases tagged
+# [learning], [slow] or [kill]: learning runs, long reruns, processes killed from
+# outside), `reliability`, `mujoco`, `example`, `tooling` (checks of the build).
 # The sanitizer build runs the library's checks, not its long training runs: it leaves
-# out the test cases tagged [learning] or [slow] (minutes each under the sanitizers; their
-# code paths run in the other cases there) and [kill] (processes killed from outside).
-set(bmpc_test_spec)
-if(BMPC_SANITIZE)
-  set(bmpc_test_spec TEST_SPEC "~[learning]~[slow]~[kill]")
-endif()
+# out the slow cases (minutes each under the sanitizers; their code paths run in the
+# other cases there).
+set(bmpc_slow_spec "[learning],[slow],[kill]")
 
-# One executable per folder of tests; every Catch2 test case becomes a ctest test.
+# One executable per folder of tests; every Catch2 test case becomes a ctest test,
+# labelled `label` (and `slow` for the slow cases).
 # Each executable compiles as one unity file: its sources mostly instantiate the same
 # agents, which then compile once instead of once per file (an agent is most of a test
 # file's compile time; docs/performance.md, "Build time").
-function(bmpc_add_test name)
+function(bmpc_add_test name label)
   add_executable(${name} ${ARGN} $<TARGET_OBJECTS:bmpc_test_main>)
   set_target_properties(${name} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
   target_link_libraries(${name} PRIVATE bmpc_test_options)
-  catch_discover_tests(${name} TEST_PREFIX "${name}: " ${bmpc_test_spec})
+  catch_discover_tests(${name} TEST_PREFIX "${name}: " TEST_SPEC "~[learning]~[slow]~[kill]"
+    PROPERTIES LABELS ${label})
+  if(NOT BMPC_SANITIZE)
+    catch_discover_tests(${name} TEST_PREFIX "${name}: " TEST_SPEC "${bmpc_slow_spec}"
+      PROPERTIES LABELS "slow;${label}")
+  endif()
 endfunction()
 
-bmpc_add_test(math_tests
+bmpc_add_test(math_tests unit
   math/gaussian_test.cpp
   math/random_test.cpp
   math/running_scale_test.cpp
+  math/statistics_test.cpp
   math/two_hot_test.cpp)
-bmpc_add_test(nn_tests
+bmpc_add_test(nn_tests unit
   nn/gemm_test.cpp
   nn/gradient_test.cpp
   nn/init_test.cpp
@@ -45,11 +58,9 @@ bmpc_add_test(nn_tests
   nn/optim_test.cpp)
 find_package(Threads REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
-bmpc_add_test(model_tests model/golden_test.cpp model/tdmpc2_golden_test.cpp model/learner_test.cpp
+bmpc_add_test(model_tests unit model/golden_test.cpp model/tdmpc2_golden_test.cpp model/learner_test.cpp
   model/recipes_test.cpp)
 target_link_libraries(model_tests PRIVATE nlohmann_json::nlohmann_json Threads::Threads)
-# Each golden test has its own sizes and helpers of the same names: nothing to share.
-set_target_properties(model_tests PROPERTIES UNITY_BUILD OFF)
 target_compile_definitions(model_tests PRIVATE
   BMPC_GOLDEN_FILE="${CMAKE_CURRENT_SOURCE_DIR}/data/bmpc_tiny.json"
   BMPC_TDMPC2_GOLDEN_FILE="${CMAKE_CURRENT_SOURCE_DIR}/data/tdmpc2_tiny.json")
@@ -96,6 +107,7 @@ function(bmpc_add_compile_test name source regex)
         -DREGEX=${regex}
         -DDEFINES=${ARGN}
         -P ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/check.cmake)
+    set_tests_properties("compile_${mode}: ${name}" PROPERTIES LABELS tooling)
   endforeach()
 endfunction()
 bmpc_add_compile_test(mlp_widths_must_chain mlp_widths.cpp
@@ -124,36 +136,38 @@ add_test(NAME "package: install and find_package"
     -DGENERATOR=${CMAKE_GENERATOR}
     -DVERSION=${PROJECT_VERSION}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run.cmake)
+set_tests_properties("package: install and find_package" PROPERTIES LABELS tooling)
 
 # The API reference builds without a single Doxygen warning.
 find_program(DOXYGEN doxygen REQUIRED)
 add_test(NAME "docs: doxygen without warnings"
   COMMAND ${CMAKE_COMMAND} -DDOXYGEN=${DOXYGEN} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
     -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/doxygen -P ${CMAKE_CURRENT_SOURCE_DIR}/doxygen/check.cmake)
+set_tests_properties("docs: doxygen without warnings" PROPERTIES LABELS tooling)
 
 # Its own executable: it replaces the global allocation functions to count them.
-bmpc_add_test(allocation_tests planning/no_allocation_test.cpp)
+bmpc_add_test(allocation_tests unit planning/no_allocation_test.cpp)
 target_link_libraries(allocation_tests PRIVATE Threads::Threads)
 endif()
 
-bmpc_add_test(planning_tests planning/mppi_test.cpp)
+bmpc_add_test(planning_tests unit planning/mppi_test.cpp)
 target_link_libraries(planning_tests PRIVATE Threads::Threads)
 
-bmpc_add_test(env_tests env/environment_test.cpp buffer/replay_buffer_test.cpp)
-bmpc_add_test(agent_tests agent/agent_test.cpp agent/trainer_test.cpp io/config_text_test.cpp
+bmpc_add_test(env_tests unit env/environment_test.cpp buffer/replay_buffer_test.cpp)
+bmpc_add_test(agent_tests unit agent/agent_test.cpp agent/trainer_test.cpp io/config_text_test.cpp
   agent/recipes_agent_test.cpp agent/episodic_test.cpp)
-bmpc_add_test(deploy_tests deploy/deploy_test.cpp)
+bmpc_add_test(deploy_tests unit deploy/deploy_test.cpp)
 target_link_libraries(deploy_tests PRIVATE Threads::Threads)
 target_link_libraries(agent_tests PRIVATE Threads::Threads)
 # Learning runs only: none of them runs in the sanitizer build.
 if(NOT BMPC_SANITIZE)
-  bmpc_add_test(end_to_end_tests agent/end_to_end_test.cpp)
+  bmpc_add_test(end_to_end_tests unit agent/end_to_end_test.cpp)
   target_link_libraries(end_to_end_tests PRIVATE Threads::Threads)
 endif()
 
 # The MuJoCo tasks of the examples (no agent inside: cheap to build).
 if(TARGET bmpc_dmc)
-  bmpc_add_test(mujoco_tests mujoco/tolerance_test.cpp mujoco/tasks_test.cpp)
+  bmpc_add_test(mujoco_tests mujoco mujoco/tolerance_test.cpp mujoco/tasks_test.cpp)
   target_link_libraries(mujoco_tests PRIVATE bmpc_dmc)
   # The model and data of every task are freed: no leak, no invalid access. valgrind
   # cannot run AVX-512 code, so this build of the task tests is portable.
@@ -164,6 +178,7 @@ if(TARGET bmpc_dmc)
     add_test(NAME "mujoco_tests under valgrind: no leaks"
       COMMAND ${VALGRIND} --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=1
         $<TARGET_FILE:mujoco_memory_tests> "[memory]")
+    set_tests_properties("mujoco_tests under valgrind: no leaks" PROPERTIES LABELS "mujoco;tooling")
   endif()
 endif()
 
@@ -171,13 +186,13 @@ endif()
 # a full disk, inconsistent checkpoints) and training processes killed with SIGKILL
 # (not in the sanitizer build, with the long run: see bmpc_test_spec).
 if(BMPC_SANITIZE)
-  bmpc_add_test(reliability_tests reliability/determinism_test.cpp reliability/faults_test.cpp)
+  bmpc_add_test(reliability_tests reliability reliability/determinism_test.cpp reliability/faults_test.cpp)
   target_link_libraries(reliability_tests PRIVATE Threads::Threads)
   return()
 endif()
 add_executable(bmpc_training_process reliability/training_process.cpp)
 target_link_libraries(bmpc_training_process PRIVATE bmpc_test_options Threads::Threads)
-bmpc_add_test(reliability_tests
+bmpc_add_test(reliability_tests reliability
   reliability/determinism_test.cpp
   reliability/faults_test.cpp
   reliability/kill_test.cpp)
@@ -191,3 +206,5 @@ add_executable(bmpc_long_run reliability/long_run.cpp)
 target_link_libraries(bmpc_long_run PRIVATE bmpc_test_options Threads::Threads)
 add_test(NAME "long run: buffer filled 3 times, invariants hold, memory flat"
   COMMAND bmpc_long_run --laps 3 --capacity 1000 --max-growth-kib 1024)
+set_tests_properties("long run: buffer filled 3 times, invariants hold, memory flat" PROPERTIES
+  LABELS "reliability;slow")

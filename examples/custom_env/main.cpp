@@ -4,8 +4,9 @@
 //
 //   bmpc_custom_env [--steps N] [--out DIR] [--light]
 //
-// --light plans with 64 samples and evaluates one episode: a quick check that the
-// wiring works (the test suite runs it so), not a setting to learn with.
+// --light plans with 64 samples and 2 iterations, updates on batches of 32 and
+// evaluates one episode: a quick check that the wiring works (the test suite runs it
+// so), not a setting to learn with.
 
 #include <bmpc/bmpc.hpp>
 #include <algorithm>
@@ -97,6 +98,8 @@ int main(int argc, char** argv) try {
     config.planner.num_samples = 64;
     config.planner.num_elites = 8;
     config.planner.num_pi_trajs = 4;
+    config.planner.iterations = 2;
+    config.batch_size = 32;
   }
   bmpc::ThreadPool pool(2);
   bmpc::Agent<kDims> agent(config, steps, pool);

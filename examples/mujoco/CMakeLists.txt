@@ -32,6 +32,12 @@ set(BMPC_DMC_SIZES "3x1;5x1;6x1;6x2;9x2;8x2;17x6;24x6;15x4" CACHE STRING
 # policy count); recipes of one shape share it (tdmpc2 and variant3, variant1 and variant2).
 set(BMPC_DMC_RECIPES "bmpc;tdmpc2" CACHE STRING
   "Recipes compiled into bmpc-train/bmpc-eval (any of bmpc, tdmpc2, variant1, variant2, variant3, variant3_released)")
+# Without any agent size (the sanitizer build tests the tasks alone) there are no programs.
+if(BMPC_DMC_SIZES STREQUAL "")
+  message(STATUS "bmpc: BMPC_DMC_SIZES is empty: the MuJoCo tasks without bmpc-train and bmpc-eval")
+  return()
+endif()
+
 set(dmc_shape_bmpc bmpc)
 set(dmc_shape_tdmpc2 tdmpc2)
 set(dmc_shape_variant3 tdmpc2)
@@ -100,6 +106,7 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
   # in seconds; the spec's settings are the default and are tested in the library's tests.
   set(light --planner.num_samples 64 --planner.num_elites 8 --planner.num_pi_trajs 4 --planner.iterations 2
     --batch_size 32 --reanalyze_batch_size 4)
+  string(REPLACE ";" " " light_text "${light}")
   # Fresh folders: a resume continues whatever metrics.csv its folder holds.
   add_test(NAME "bmpc-train: fresh folders" COMMAND ${CMAKE_COMMAND} -E rm -rf ${run_dir} ${run_dir}_resumed
     ${run_dir}_tdmpc2)
@@ -115,7 +122,11 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     PASS_REGULAR_EXPRESSION "step 1000/1000.*final evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy")
   add_test(NAME "bmpc-eval: checkpoint" COMMAND bmpc-eval ${run_dir}/checkpoint.bin --episodes 1 --threads 1)
   set_tests_properties("bmpc-eval: checkpoint" PROPERTIES FIXTURES_REQUIRED dmc_run
-    PASS_REGULAR_EXPRESSION "at step 500 .*evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy [0-9.]+ ± [0-9.]+ \\(1 episodes? each\\)")
+    PASS_REGULAR_EXPRESSION "at step 500 \\(pendulum-swingup, preset cpu\\): 1 episodes per policy.*MPC policy: returns [0-9.]+.*MPC policy: mean [0-9.]+, std 0.0, 95% CI \\[[0-9.]+, [0-9.]+\\] over 1 episodes.*network policy: mean [0-9.]+")
+  # Two episodes of the network policy into JSON and into CSV, checked by Python's parsers.
+  add_test(NAME "bmpc-eval: returns as JSON and CSV" COMMAND bash -c
+    "$<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 2 --policy network --threads 1 --out ${run_dir}/eval.json && $<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 2 --policy mpc --threads 1 --out ${run_dir}/eval.csv && python3 -c \"import csv, json; j = json.load(open('${run_dir}/eval.json')); n = j['policies']['network']; assert j['task'] == 'pendulum-swingup' and j['step'] == 500 and len(n['returns']) == 2 and n['ci95'][0] <= n['mean'] <= n['ci95'][1] and 'mpc' not in j['policies']; rows = list(csv.DictReader(open('${run_dir}/eval.csv'))); assert [r['policy'] for r in rows] == ['mpc', 'mpc'] and [r['episode'] for r in rows] == ['0', '1']; print('PASS')\"")
+  set_tests_properties("bmpc-eval: returns as JSON and CSV" PROPERTIES FIXTURES_REQUIRED dmc_run PASS_REGULAR_EXPRESSION "PASS")
   add_test(NAME "bmpc-eval: checkpoint of another task" COMMAND bmpc-eval ${run_dir}/checkpoint.bin
     --task acrobot-swingup --preset cpu)
   set_tests_properties("bmpc-eval: checkpoint of another task" PROPERTIES FIXTURES_REQUIRED dmc_run
@@ -140,6 +151,11 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     "-DCOMMAND=$<TARGET_FILE:bmpc-train>|--task|pendulum-swingup|--planner.num_elites|1000" -DEXPECT_CODE=2
     "-DEXPECT_ERROR=error: MppiConfig: num_elites (1000) must not exceed num_samples (512)"
     -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/exit_code.cmake)
+  # Two seeds side by side, then the same command again: both runs are complete and skipped.
+  add_test(NAME "sweep.sh: two seeds side by side, resumable" COMMAND bash -c
+    "export BMPC_SWEEP_TRAIN=$<TARGET_FILE:bmpc-train> && rm -rf ${run_dir}_sweep && for i in 1 2; do bash ${PROJECT_SOURCE_DIR}/scripts/sweep.sh --task pendulum-swingup --seeds 1-2 --parallel 2 --steps 500 --out ${run_dir}_sweep -- --seed-steps 500 --eval-episodes 1 --eval-every 500 ${light_text} || exit 1; done && test -f ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2/checkpoint.bin && grep -q 'this run of 500 steps is complete' ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1.log && grep -q 'this run of 500 steps is complete' ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2.log && echo PASS")
+  set_tests_properties("sweep.sh: two seeds side by side, resumable" PROPERTIES PASS_REGULAR_EXPRESSION "PASS"
+    FIXTURES_SETUP dmc_sweep)
   add_test(NAME "bmpc-train: --version" COMMAND bmpc-train --version)
   set_tests_properties("bmpc-train: --version" PROPERTIES PASS_REGULAR_EXPRESSION "^bmpc ${PROJECT_VERSION}")
   # The later --task wins (scripts pass defaults that callers override).
@@ -168,13 +184,24 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     add_test(NAME "bmpc-eval: a tdmpc2 checkpoint" COMMAND bmpc-eval ${run_dir}_tdmpc2/checkpoint.bin --episodes 1
       --threads 1)
     set_tests_properties("bmpc-eval: a tdmpc2 checkpoint" PROPERTIES FIXTURES_REQUIRED dmc_tdmpc2
-      PASS_REGULAR_EXPRESSION "at step 1000 .*evaluation: MPC policy")
+      PASS_REGULAR_EXPRESSION "at step 1000 .*MPC policy: mean")
   endif()
   find_program(SYSTEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
   if(SYSTEM_PYTHON3)
     add_test(NAME "plot_curves: learning curve PNG" COMMAND ${SYSTEM_PYTHON3}
       ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir} ${run_dir}_resumed --out ${run_dir}/curves.png)
     set_tests_properties("plot_curves: learning curve PNG" PROPERTIES FIXTURES_REQUIRED dmc_run
-      DEPENDS "bmpc-train: resume" PASS_REGULAR_EXPRESSION "wrote .*curves.png")
+      DEPENDS "bmpc-train: resume" PASS_REGULAR_EXPRESSION "pendulum-swingup +bmpc +MPC +1 +0 .*wrote .*curves.png")
+    add_test(NAME "plot_curves: seeds aggregated with a 95% band" COMMAND ${SYSTEM_PYTHON3}
+      ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1
+      ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2 --out ${run_dir}_sweep/curves.png)
+    set_tests_properties("plot_curves: seeds aggregated with a 95% band" PROPERTIES FIXTURES_REQUIRED dmc_sweep
+      PASS_REGULAR_EXPRESSION "pendulum-swingup +bmpc +MPC +2 +500 +[0-9.]+  \\[[0-9.-]+, [0-9.-]+\\].*wrote .*curves.png")
+  endif()
+endif()
+if(BMPC_BUILD_TESTS)
+  get_directory_property(program_tests TESTS)
+  if(program_tests)
+    set_tests_properties(${program_tests} PROPERTIES LABELS mujoco)
   endif()
 endif()

@@ -4,7 +4,10 @@
 Draws the evaluation return of the MPC policy and of the network policy against agent
 steps, one colour per run, and the published BMPC and TD-MPC2 returns of the same task
 at 100k, 500k and 1M steps (Wang et al., ICLR 2025, repository results file
-data_dmc_all_1M.json) as reference markers.
+data_dmc_all_1M.json) as reference markers. Runs of the same task and recipe (seeds)
+are aggregated: the mean across seeds with its 95 % confidence band (Student's t) at
+the steps every seed has reached; a table of the final means with their intervals is
+printed.
 
     plot_curves.py RUN_DIR_OR_CSV [...] --out curves.png [--task NAME] [--max-steps N]
 
@@ -41,16 +44,37 @@ PUBLISHED = {
 }
 PUBLISHED_STEPS = (100_000, 500_000, 1_000_000)
 
+# Student's t 0.975 quantiles for 1-30 degrees of freedom (as bmpc/math/statistics.hpp).
+T975 = (12.7062047, 4.3026527, 3.1824463, 2.7764451, 2.5705818, 2.4469119, 2.3646243, 2.3060041, 2.2621572,
+        2.2281389, 2.2009852, 2.1788128, 2.1603687, 2.1447867, 2.1314495, 2.1199053, 2.1098156, 2.1009220,
+        2.0930241, 2.0859634, 2.0796138, 2.0738731, 2.0686576, 2.0638986, 2.0595386, 2.0555294, 2.0518305,
+        2.0484071, 2.0452296, 2.0422725)
+
+
+def mean_ci(values):
+    """Mean and 95 % confidence interval (low, high) of the mean of `values`."""
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return mean, mean, mean
+    std = (sum((v - mean) ** 2 for v in values) / (n - 1)) ** 0.5
+    z, df = 1.959963984540054, n - 1
+    t = T975[df - 1] if df <= 30 else (z + z * (z * z + 1) / (4 * df) + z * ((5 * z * z + 16) * z * z + 3) / (96 * df * df))
+    half = t * std / n ** 0.5
+    return mean, mean - half, mean + half
+
 
 def read_run(path):
-    """Returns (label, task, steps, mpc, policy) of one run folder or metrics.csv."""
+    """Returns (label, task, steps, mpc, policy, recipe) of one run folder or metrics.csv."""
     csv_path = os.path.join(path, "metrics.csv") if os.path.isdir(path) else path
     folder = os.path.dirname(os.path.abspath(csv_path))
-    task = None
+    task, recipe = None, "bmpc"
     config = os.path.join(folder, "config.toml")
     if os.path.exists(config):
         with open(config, "rb") as f:
-            task = tomllib.load(f).get("trainer", {}).get("task") or None
+            settings = tomllib.load(f)
+        task = settings.get("trainer", {}).get("task") or None
+        recipe = settings.get("agent", {}).get("recipe", recipe)
     steps, mpc, policy = [], [], []
     with open(csv_path, newline="") as f:
         for row in csv.DictReader(f):
@@ -62,7 +86,7 @@ def read_run(path):
     if not steps:
         sys.exit(f"error: {csv_path} has no evaluation rows")
     label = os.path.basename(folder)
-    return label, task, steps, mpc, policy
+    return label, task, steps, mpc, policy, recipe
 
 
 def main():
@@ -77,10 +101,41 @@ def main():
     task = args.task or next((t for _, t, *_ in runs if t), None)
     fig, ax = plt.subplots(figsize=(7, 4.5))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for i, (label, _, steps, mpc, policy) in enumerate(runs):
+    groups = {}  # (task, recipe) -> runs, in the order given
+    for run in runs:
+        groups.setdefault((run[1], run[5]), []).append(run)
+    # Runs without an evaluation step in common (parts of one run, say) are drawn alone.
+    for key in list(groups):
+        if len(groups[key]) > 1 and not set.intersection(*(set(m[2]) for m in groups[key])):
+            for j, run in enumerate(groups.pop(key)):
+                groups[(key[0], key[1], j)] = [run]
+    table = []
+    for i, ((group_task, recipe, *_), members) in enumerate(groups.items()):
         c = colours[i % len(colours)]
-        ax.plot(steps, mpc, "-o", color=c, markersize=3, label=f"{label}: MPC policy")
-        ax.plot(steps, policy, "--s", color=c, markersize=3, label=f"{label}: network policy")
+        if len(members) == 1:
+            label, _, steps, mpc, policy, _ = members[0]
+            ax.plot(steps, mpc, "-o", color=c, markersize=3, label=f"{label}: MPC policy")
+            ax.plot(steps, policy, "--s", color=c, markersize=3, label=f"{label}: network policy")
+            curves = {"MPC": [[v] for v in mpc], "network": [[v] for v in policy]}
+            common = steps
+        else:
+            # The steps every seed has reached, and each policy's returns there across seeds.
+            common = sorted(set.intersection(*(set(m[2]) for m in members)))
+            curves = {}
+            for name, column, style in (("MPC", 3, "-o"), ("network", 4, "--s")):
+                at = [[m[column][m[2].index(s)] for m in members] for s in common]
+                curves[name] = at
+                stats = [mean_ci(v) for v in at]
+                ax.plot(common, [m for m, _, _ in stats], style, color=c, markersize=3,
+                        label=f"{group_task or 'run'} {recipe}, {len(members)} seeds: {name} policy (mean, 95% CI)")
+                ax.fill_between(common, [lo for _, lo, _ in stats], [hi for _, _, hi in stats], color=c,
+                                alpha=0.15 if name == "MPC" else 0.08, linewidth=0)
+        for name, at in curves.items():
+            mean, lo, hi = mean_ci(at[-1])
+            table.append((group_task or "?", recipe, name, len(members), common[-1], mean, lo, hi))
+    print(f"{'task':<18} {'recipe':<8} {'policy':<8} {'seeds':>5} {'step':>7} {'mean':>7}  95% CI")
+    for t, recipe, name, n, step, mean, lo, hi in table:
+        print(f"{t:<18} {recipe:<8} {name:<8} {n:>5} {step:>7} {mean:>7.1f}  [{lo:.1f}, {hi:.1f}]")
     right = args.max_steps or max(max(r[2]) for r in runs)
     if task in PUBLISHED:
         for name, marker in (("BMPC", "*"), ("TD-MPC2", "D")):

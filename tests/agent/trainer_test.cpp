@@ -1,10 +1,13 @@
 // The training loop's own duties: the episode length is a time limit, the run's
-// configuration is written into its folder, and the trainer takes its types from its
-// arguments.
+// configuration is written into its folder, the trainer takes its types from its
+// arguments, the progress rate is the recent one and metrics keep their digits.
 
 #include <catch2/catch.hpp>
 
 #include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
 
 #include "bmpc/agent.hpp"
 #include "bmpc/env/point_mass.hpp"
@@ -66,5 +69,53 @@ TEST_CASE("a run writes its effective configuration into its folder", "[trainer]
   AgentConfig back;
   io::config_from_text(agent_part, back, "config.toml");
   CHECK(back == agent.config());
+  fs::remove_all(dir);
+}
+
+TEST_CASE("the progress rate is the recent one, not the average since the start", "[trainer]") {
+  RecentRate rate(60.0);
+  CHECK(rate.rate() == 0.0);
+  rate.add(0.0, 0);
+  CHECK(rate.rate() == 0.0);  // no time has passed
+  // A fast seed phase: 2500 steps in 5 s, then one step a second for five minutes.
+  rate.add(5.0, 2500);
+  CHECK(rate.rate() == Approx(500.0));
+  for (int t = 6; t <= 305; ++t) rate.add(t, 2500 + (t - 5));
+  CHECK(rate.rate() == Approx(1.0));  // the average since 0 would be 9.2 steps/s
+  // Many samples within a second count as one; the latest step always counts.
+  for (int i = 1; i <= 10; ++i) rate.add(305.0 + 0.05 * i, 2800 + i);
+  CHECK(rate.rate() > 1.0);
+}
+
+TEST_CASE("metrics values are written with shortest round-trip precision", "[trainer]") {
+  CHECK(io::shortest_number(3e-7) == "3e-07");
+  CHECK(io::shortest_number(0.1f) == "0.1");
+  CHECK(io::shortest_number(1.0 / 3.0) == "0.3333333333333333");
+  CHECK(io::shortest_number(878.625) == "878.625");
+  // A run's losses keep their digits (six decimals would give at most six here).
+  const fs::path dir = fs::temp_directory_path() / ("bmpc_trainer_digits_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  Agent<test::kLightDims> agent(test::light_config(), 200);
+  PointMass env;
+  TrainerConfig run;
+  run.total_steps = 200;
+  run.eval_episodes = 0;
+  run.output_dir = dir;
+  run.progress = nullptr;
+  Trainer trainer(agent, env, env, run);
+  trainer.run();
+  std::ifstream in(trainer.metrics_path());
+  std::string header, row;
+  std::getline(in, header);
+  while (std::getline(in, row) && row.rfind("train,200,", 0) != 0) {
+  }
+  REQUIRE(row.rfind("train,200,", 0) == 0);
+  // consistency_loss is the ninth column.
+  std::string field;
+  std::istringstream cells(row);
+  for (int i = 0; i < 9; ++i) std::getline(cells, field, ',');
+  const double value = std::stod(field);
+  CHECK(field == io::shortest_number(value));
+  CHECK(field.size() > 8);
   fs::remove_all(dir);
 }

@@ -21,7 +21,8 @@ using bmpc::test::golden;
 using bmpc::test::Json;
 using nn::Index;
 
-namespace {
+// The file's own namespace: the folder's tests compile as one unity file.
+namespace golden_bmpc {
 
 constexpr Dims kTiny{.obs = 5, .action = 2, .latent = 16, .mlp = 12, .enc = 10};
 using Golden = Learner<kTiny, double>;
@@ -123,7 +124,6 @@ void check_trace(const double* params, const Eigen::MatrixXd& input, const Json&
   if constexpr (I + 1 < Net::num_layers) check_trace<Net, I + 1>(params, stage, trace, net);
 }
 
-}  // namespace
 
 TEST_CASE("golden: configuration and discount", "[golden]") {
   const Json& c = golden().at("config");
@@ -533,3 +533,5 @@ TEST_CASE("golden: the one-call update gives the same result as the steps", "[go
     check_scalar("policy loss with NaN experts", info2.policy_loss, g.at("policy_update").at("loss"));
   }
 }
+
+}  // namespace golden_bmpc

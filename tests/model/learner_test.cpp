@@ -10,7 +10,8 @@
 using namespace bmpc;
 using nn::Index;
 
-namespace {
+// The file's own namespace: the folder's tests compile as one unity file.
+namespace learner_checks {
 
 constexpr Dims kTiny{.obs = 5, .action = 2, .latent = 16, .mlp = 12, .enc = 10};
 using Tiny = Learner<kTiny, double>;
@@ -49,7 +50,6 @@ struct Group {
   Index size;
 };
 
-}  // namespace
 
 TEST_CASE("the complete model loss matches finite differences", "[model][gradient]") {
   LearnerConfig config;
@@ -253,3 +253,5 @@ TEST_CASE("presets have TD-MPC2's sizes", "[model]") {
   using Deep = Networks<Dims{.obs = 7, .action = 1, .latent = 16, .mlp = 8, .enc = 9, .num_enc_layers = 3}>;
   STATIC_REQUIRE(Deep::Encoder::widths == std::array<int, 4>{7, 9, 9, 16});
 }
+
+}  // namespace learner_checks

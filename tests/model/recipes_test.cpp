@@ -17,7 +17,8 @@ using Catch::Matchers::WithinAbs;
 using Catch::Matchers::WithinRel;
 using nn::Index;
 
-namespace {
+// The file's own namespace: the folder's tests compile as one unity file.
+namespace recipe_checks {
 
 constexpr Dims kQ{.obs = 5, .action = 2, .latent = 16, .mlp = 12, .enc = 10, .num_q = 5,
                   .value = ValueInput::state_action};
@@ -91,7 +92,6 @@ int pair_of(const std::array<double, 5>& values, double x, bool minimum) {
   return found;
 }
 
-}  // namespace
 
 TEST_CASE("the Q-ensemble value loss matches finite differences", "[recipes][gradient]") {
   const bool episodic = GENERATE(false, true);
@@ -360,3 +360,5 @@ TEST_CASE("an episodic model's value target stops at a predicted termination", "
   CHECK(v.trace().td_targets ==
         (v.trace().td_reward.array() + v.model().discount() * v.trace().td_target_value.array()).matrix());
 }
+
+}  // namespace recipe_checks

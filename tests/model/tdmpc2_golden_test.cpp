@@ -20,7 +20,8 @@ using bmpc::test::check_scalar;
 using bmpc::test::Json;
 using nn::Index;
 
-namespace {
+// The file's own namespace: the folder's tests compile as one unity file.
+namespace golden_tdmpc2 {
 
 constexpr Dims kTinyQ{.obs = 5, .action = 2, .latent = 16, .mlp = 12, .enc = 10, .num_q = 5,
                       .value = ValueInput::state_action};
@@ -113,7 +114,6 @@ Eigen::MatrixXd all_members(const Golden& learner, const double* ensemble, const
   return out;
 }
 
-}  // namespace
 
 TEST_CASE("tdmpc2 golden: the recipe's defaults", "[golden][recipes]") {
   const Json& c = g().at("config");
@@ -264,3 +264,5 @@ TEST_CASE("tdmpc2 golden: the one-call update gives the same result as the steps
   check_tensors(learner, g().at("policy_update").at("params_after"), false, "policy params_after");
   check_tensors(learner, g().at("target_update").at("params_after"), false, "target params_after");
 }
+
+}  // namespace golden_tdmpc2

@@ -423,34 +423,34 @@ TEST_CASE("a stop request ends the run at the episode end with a checkpoint, and
           "[reliability]") {
   const fs::path dir = temp_dir("stop_request");
   {
-    Agent<kDims> agent(light_config(), 400);
+    Agent<kDims> agent(light_config(), 200);
     PointMass train_env, eval_env;
-    Trainer trainer(agent, train_env, eval_env, quiet_run(400, dir / "whole"));
+    Trainer trainer(agent, train_env, eval_env, quiet_run(200, dir / "whole"));
     trainer.run();
   }
   std::atomic<bool> stop{false};
   {
-    Agent<kDims> agent(light_config(), 400);
+    Agent<kDims> agent(light_config(), 200);
     StopsAfter train_env, eval_env;
     train_env.stop = &stop;
-    train_env.steps_left = 230;  // inside the fifth episode (50 steps each), between checkpoints
-    TrainerConfig run = quiet_run(400, dir / "stopped");
+    train_env.steps_left = 130;  // inside the third episode (50 steps each), between checkpoints
+    TrainerConfig run = quiet_run(200, dir / "stopped");
     run.stop_requested = &stop;
     Trainer trainer(agent, train_env, eval_env, run);
     trainer.run();
-    CHECK(trainer.state().step == 250);
-    CHECK(load_training_checkpoint(agent, trainer.checkpoint_path()).step == 250);
+    CHECK(trainer.state().step == 150);
+    CHECK(load_training_checkpoint(agent, trainer.checkpoint_path()).step == 150);
   }
   {
     stop = false;
-    Agent<kDims> agent(light_config(), 400);
+    Agent<kDims> agent(light_config(), 200);
     PointMass train_env, eval_env;
-    TrainerConfig run = quiet_run(400, dir / "stopped");
+    TrainerConfig run = quiet_run(200, dir / "stopped");
     run.stop_requested = &stop;
     Trainer trainer(agent, train_env, eval_env, run);
     trainer.resume(trainer.checkpoint_path());
     trainer.run();
-    CHECK(trainer.state().step == 400);
+    CHECK(trainer.state().step == 200);
   }
   CHECK(read_text(dir / "stopped" / "metrics.csv") == read_text(dir / "whole" / "metrics.csv"));
   const bool same_checkpoint =

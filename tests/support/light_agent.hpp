@@ -22,6 +22,14 @@ inline AgentConfig light_config(std::uint64_t seed = 1) {
   c.planner.num_pi_trajs = 4;
   c.planner.iterations = 2;
   c.seed = seed;
+#ifdef BMPC_TEST_UNDER_SANITIZERS
+  // The same code paths with less arithmetic: the sanitizers check every access, and a
+  // tenth of the work keeps their build's tests within minutes.
+  c.batch_size = 8;
+  c.reanalyze_batch_size = 4;
+  c.planner.num_samples = 16;
+  c.planner.num_elites = 4;
+#endif
   return c;
 }
 

@@ -180,6 +180,11 @@ inline void add_eval_options(CLI::App& app, EvalOptions& o) {
   app.add_option("--preset", o.preset, "model preset (default: the compiled one of the file's sizes)");
   app.add_option("--episodes", o.episodes, "episodes per policy")->capture_default_str()->check(kPositive);
   app.add_option("--threads", o.threads, "planner threads")->capture_default_str()->check(CLI::Range(1, 256));
+  app.add_option("--policy", o.policy, "which policy acts: mpc (the planner), network or both")
+      ->capture_default_str()->check(CLI::IsMember({"mpc", "network", "both"}));
+  app.add_option("--seed", o.seed, "seed of the evaluation episodes and the planner")->capture_default_str()
+      ->check(kNonNegative);
+  app.add_option("--out", o.out, "write per-episode returns and summaries: FILE.json as JSON, otherwise CSV");
 }
 
 }  // namespace programs

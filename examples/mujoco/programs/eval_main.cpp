@@ -1,6 +1,7 @@
 // bmpc-eval: loads a bmpc-train checkpoint (or its exported policy.bin) and reports the
-// mean ± std return of the MPC policy and of the network policy over N episodes. The
-// task, the sizes and the planner's settings come from the file itself.
+// returns of the MPC policy and/or the network policy over N episodes: each episode's,
+// their mean, standard deviation and 95 % confidence interval, optionally as CSV or
+// JSON. The task, the preset, the sizes and the planner's settings come from the file.
 
 #include <cstdio>
 #include <exception>
@@ -21,7 +22,11 @@ int main(int argc, char** argv) {
   try {
     const bmpc::io::CheckpointReader file(o.checkpoint);
     const bmpc::Dims dims = file.header().sizes();
-    if (o.task.empty() && file.has("config.trainer")) o.task = bmpc::read_trainer_config(file).task;
+    if (file.has("config.trainer")) {
+      const bmpc::TrainerConfig recorded = bmpc::read_trainer_config(file);
+      if (o.task.empty()) o.task = recorded.task;
+      if (o.preset.empty()) o.preset = recorded.preset;
+    }
     if (file.has("trainer.step")) file.read_values("trainer.step", &o.step, 1);
     if (o.task.empty()) {
       std::fprintf(stderr, "error: %s records no task; give --task\n", o.checkpoint.c_str());

@@ -43,10 +43,12 @@ struct EvalOptions {
   std::string task;    // empty: the one the checkpoint records
   std::string preset;  // empty: the compiled preset of the file's sizes
   std::filesystem::path checkpoint;
+  std::string policy = "both";  // mpc, network or both
   int episodes = 10;
   int threads = 2;
   long seed = 1;
   long step = -1;  // the training step the file was written at (-1: not recorded)
+  std::filesystem::path out;  // per-episode returns and summaries: .json, otherwise CSV
 };
 
 // One compiled agent: sizes, preset name, the recipe whose shape it has, entry points.

@@ -11,6 +11,7 @@
 #include "dmc/control_env.hpp"
 #include "programs/options.hpp"
 #include "programs/presets.hpp"
+#include "programs/report.hpp"
 #include "programs/stop_signal.hpp"
 
 namespace programs {
@@ -64,9 +65,9 @@ int train(const TrainOptions& o) {
   return trainer.state().step < o.steps && stop_requested.load() ? stopped_exit_code() : 0;
 }
 
-// Mean and standard deviation of `episodes` returns of `decide(obs, first_step)`.
+// The returns of `episodes` episodes of `decide(obs, first_step)`.
 template <typename Env, typename Decide>
-bmpc::EvalResult evaluate_episodes(Env& env, int episodes, long seed, Decide&& decide) {
+std::vector<double> evaluate_episodes(Env& env, int episodes, long seed, Decide&& decide) {
   std::vector<double> returns;
   for (int e = 0; e < episodes; ++e) {
     auto obs = env.reset(1'000'000'007ull + static_cast<std::uint64_t>(seed) * 1000 + static_cast<std::uint64_t>(e));
@@ -79,16 +80,11 @@ bmpc::EvalResult evaluate_episodes(Env& env, int episodes, long seed, Decide&& d
     }
     returns.push_back(total);
   }
-  bmpc::EvalResult out;
-  out.episodes = episodes;
-  for (double r : returns) out.mean += r / episodes;
-  for (double r : returns) out.std += (r - out.mean) * (r - out.mean) / episodes;
-  out.std = std::sqrt(out.std);
-  return out;
+  return returns;
 }
 
 // Evaluates the inference model of a checkpoint or exported file: the planner with the
-// settings the file records, and the network policy alone (no learner, no buffer).
+// settings the file records and/or the network policy alone (no learner, no buffer).
 template <int Obs, int Act, bmpc::Dims D>
 int evaluate(const EvalOptions& o) {
   using Env = dmc::DmcEnv<Obs, Act>;
@@ -99,13 +95,25 @@ int evaluate(const EvalOptions& o) {
   bmpc::Mppi planner(file.model, file.config.planner, pool, 1, static_cast<std::uint64_t>(o.seed));
   std::printf("%s", o.checkpoint.c_str());
   if (o.step >= 0) std::printf(" at step %ld", o.step);
-  std::printf(" (%s, preset %s)\n", o.task.c_str(), o.preset.c_str());
-  const auto mpc = evaluate_episodes(env, o.episodes, o.seed, [&](const bmpc::Observation<Obs>& obs, bool first) {
-    return planner.plan(file.model, obs, {.first_step = first, .noise = bmpc::Noise::none}).action;
-  });
-  const auto network = evaluate_episodes(env, o.episodes, o.seed,
-                                         [&](const bmpc::Observation<Obs>& obs, bool) { return policy.act(obs); });
-  print_eval("evaluation", mpc, network);
+  std::printf(" (%s, preset %s): %d episodes per policy, seed %ld\n", o.task.c_str(), o.preset.c_str(), o.episodes,
+              o.seed);
+  EvalReport report{o.checkpoint.string(), o.task, o.preset, o.step, o.seed, {}};
+  if (o.policy != "network") {
+    report.policies.push_back({"mpc", evaluate_episodes(env, o.episodes, o.seed, [&](const bmpc::Observation<Obs>& obs, bool first) {
+                                 return planner.plan(file.model, obs, {.first_step = first, .noise = bmpc::Noise::none}).action;
+                               })});
+    print_returns("MPC policy", report.policies.back().returns);
+  }
+  if (o.policy != "mpc") {
+    report.policies.push_back({"network", evaluate_episodes(env, o.episodes, o.seed, [&](const bmpc::Observation<Obs>& obs, bool) {
+                                 return policy.act(obs);
+                               })});
+    print_returns("network policy", report.policies.back().returns);
+  }
+  if (!o.out.empty()) {
+    write_report(report, o.out);
+    std::printf("wrote %s\n", o.out.c_str());
+  }
   return 0;
 }
 

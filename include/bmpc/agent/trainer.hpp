@@ -9,12 +9,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <limits>
-#include <sstream>
 #include <string_view>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "bmpc/agent/agent.hpp"
@@ -169,6 +170,33 @@ struct EvalResult {
   double mean = 0;   ///< mean return
   double std = 0;    ///< population standard deviation of the returns
   int episodes = 0;  ///< episodes evaluated (0: no evaluation yet)
+};
+
+/// \brief Steps per second over the recent past (about the last `window` seconds): the
+/// progress line's rate and ETA, so that a fast random seed phase or a long pretraining
+/// does not skew them for the rest of the run.
+class RecentRate {
+ public:
+  explicit RecentRate(double window_seconds = 60.0) : window_(window_seconds) {}
+
+  /// Records that the run reached `step` at `seconds` (non-decreasing).
+  void add(double seconds, long step) {
+    latest_ = {seconds, step};
+    if (samples_.empty() || seconds - samples_.back().first >= 1.0) samples_.emplace_back(seconds, step);
+    // Keep the newest sample at least `window` old as the start.
+    while (samples_.size() > 1 && samples_[1].first <= seconds - window_) samples_.pop_front();
+  }
+  /// Steps per second between the window's start and the latest step; 0 before time passes.
+  double rate() const {
+    if (samples_.empty()) return 0.0;
+    const double dt = latest_.first - samples_.front().first;
+    return dt > 0 ? static_cast<double>(latest_.second - samples_.front().second) / dt : 0.0;
+  }
+
+ private:
+  double window_;
+  std::deque<std::pair<double, long>> samples_;  // about one a second
+  std::pair<double, long> latest_{0.0, 0};
 };
 
 /// \brief Trains an Agent online on an environment. Class template argument deduction
@@ -486,16 +514,17 @@ class Trainer {
     return out;
   }
 
-  static std::string number(double v) {
-    std::ostringstream out;
-    out << v;
-    return out.str();
+  // A metrics value: the shortest text that reads back to the same number (3e-07, not
+  // 0.000000), in the value's own precision.
+  template <typename T>
+  static std::string number(T v) {
+    return io::shortest_number(v);
   }
 
   void write_dropped_row() {
     if (!metrics_.is_open()) return;
     metrics_ << "dropped," << state_.step << ',' << state_.episode << ",,,,,,,,,,,,,"
-             << agent_.learner().scale().value() << ",,," << counters_and_timing("") << '\n';
+             << number(agent_.learner().scale().value()) << ",,," << counters_and_timing("") << '\n';
     flush_metrics();
   }
 
@@ -507,12 +536,12 @@ class Trainer {
 
   void write_train_row(double total, const EpisodeStats& s) {
     if (!metrics_.is_open()) return;
-    auto avg = [](double v, long n) { return n > 0 ? std::to_string(v / static_cast<double>(n)) : std::string(); };
-    metrics_ << "train," << state_.step << ',' << state_.episode << ',' << total << ",,,,,"
+    auto avg = [](double v, long n) { return n > 0 ? number(v / static_cast<double>(n)) : std::string(); };
+    metrics_ << "train," << state_.step << ',' << state_.episode << ',' << number(total) << ",,,,,"
              << avg(s.consistency, s.updates) << ',' << avg(s.reward, s.updates) << ','
              << avg(s.value, s.updates) << ',' << avg(s.model, s.updates) << ','
              << avg(s.model_norm, s.updates) << ',' << avg(s.policy, s.policy_updates) << ','
-             << avg(s.policy_norm, s.policy_updates) << ',' << agent_.learner().scale().value() << ','
+             << avg(s.policy_norm, s.policy_updates) << ',' << number(agent_.learner().scale().value()) << ','
              << avg(s.policy_std, s.policy_updates) << ',' << avg(s.kl, s.policy_updates) << ','
              << counters_and_timing(avg(1000.0 * s.plan_seconds, s.plans)) << '\n';
     flush_metrics();
@@ -528,7 +557,7 @@ class Trainer {
     metrics_ << "eval," << state_.step << ',' << state_.episode << ",," << mean_std(last_mpc_eval_) << ',';
     if (config_.eval_network_policy) metrics_ << mean_std(last_policy_eval_);
     else metrics_ << ',';
-    metrics_ << ",,,,,,,," << agent_.learner().scale().value() << ",,," << counters_and_timing("") << '\n';
+    metrics_ << ",,,,,,,," << number(agent_.learner().scale().value()) << ",,," << counters_and_timing("") << '\n';
     flush_metrics();
   }
 
@@ -545,10 +574,13 @@ class Trainer {
     if (config_.progress == nullptr) return;
     const double now = wall();
     const double interval = config_.progress_is_terminal ? 0.5 : config_.progress_interval;
+    recent_.add(now, static_cast<long>(state_.step));
     if (!force && now - last_print_ < interval) return;
     last_print_ = now;
-    const double r = rate();
-    const double eta = r > 0 ? static_cast<double>(config_.total_steps - state_.step) / r : -1.0;
+    // The recent rate; in the seed phase (random actions, fast) the ETA is unknown.
+    const double r = recent_.rate();
+    const bool seeding = state_.step <= agent_.config().seed_steps;
+    const double eta = r > 0 && !seeding ? static_cast<double>(config_.total_steps - state_.step) / r : -1.0;
     char line[256];
     int n = std::snprintf(line, sizeof(line), "step %ld/%ld (%.1f%%) | %.1f steps/s | ETA %s | episode %ld",
                           static_cast<long>(state_.step), config_.total_steps,
@@ -585,6 +617,7 @@ class Trainer {
   long start_step_ = 0;
   long last_checkpoint_ = 0;
   double last_print_ = -1e9;
+  RecentRate recent_;
 };
 
 }  // namespace bmpc

@@ -19,13 +19,21 @@
 
 namespace bmpc::io {
 
-/// A number as the shortest text that reads back to the same value (std::to_chars).
+/// A number as the shortest text that reads back to the same value in its own type
+/// (std::to_chars): 3e-07, 0.1f as 0.1, 1/3.0 with all 16 digits.
 template <typename T>
-std::string format_number(T value) {
+std::string shortest_number(T value) {
   char buf[64];
   const auto [end, ec] = std::to_chars(buf, buf + sizeof(buf), value);
   (void)ec;
-  std::string out(buf, end);
+  return std::string(buf, end);
+}
+
+/// A number for TOML: shortest_number, floats with a '.' or an exponent, nan and inf
+/// spelt as TOML does.
+template <typename T>
+std::string format_number(T value) {
+  std::string out = shortest_number(value);
   if constexpr (std::is_floating_point_v<T>) {
     if (std::isnan(value)) return "nan";
     if (std::isinf(value)) return value > 0 ? "inf" : "-inf";
