@@ -1,5 +1,3 @@
-find_package(benchmark REQUIRED)
-
 add_library(bmpc_benchmark_options INTERFACE)
 target_link_libraries(bmpc_benchmark_options INTERFACE bmpc::bmpc bmpc_build_options benchmark::benchmark_main)
 

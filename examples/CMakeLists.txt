@@ -2,9 +2,12 @@
 # The sanitizer build (BMPC_SANITIZE) leaves these out: their runs use the full
 # planner, tens of minutes under the sanitizers; the library code they call has its
 # own tests there. It keeps the MuJoCo tasks and their tests.
-if(NOT BMPC_SANITIZE)
+# They parse their command lines with CLI11 (Debian: libcli11-dev); without it they are
+# left out, and the library and its tests build as before.
+bmpc_find_optional(CLI11 CONFIG)
+if(NOT BMPC_SANITIZE AND CLI11_FOUND)
 add_executable(bmpc_fit_function fit_function/main.cpp)
-target_link_libraries(bmpc_fit_function PRIVATE bmpc::bmpc bmpc_build_options)
+target_link_libraries(bmpc_fit_function PRIVATE CLI11::CLI11 bmpc::bmpc bmpc_build_options)
 if(BMPC_BUILD_TESTS)
   add_test(NAME "example: fit_function" COMMAND bmpc_fit_function --steps 300)
   set_tests_properties("example: fit_function" PROPERTIES PASS_REGULAR_EXPRESSION "final test loss")
@@ -12,7 +15,7 @@ endif()
 
 find_package(Threads REQUIRED)
 add_executable(bmpc_point_mass point_mass/main.cpp)
-target_link_libraries(bmpc_point_mass PRIVATE bmpc::bmpc bmpc_build_options Threads::Threads)
+target_link_libraries(bmpc_point_mass PRIVATE CLI11::CLI11 bmpc::bmpc bmpc_build_options Threads::Threads)
 if(BMPC_BUILD_TESTS)
   add_test(NAME "example: point_mass" COMMAND bmpc_point_mass --steps 600 --out ${CMAKE_CURRENT_BINARY_DIR}/point_mass_test)
   set_tests_properties("example: point_mass" PROPERTIES PASS_REGULAR_EXPRESSION "final evaluation")
@@ -23,13 +26,13 @@ target_include_directories(bmpc_point_mass PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 
 add_executable(bmpc_deploy deploy/main.cpp)
 target_include_directories(bmpc_deploy PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(bmpc_deploy PRIVATE bmpc::bmpc bmpc_build_options Threads::Threads)
+target_link_libraries(bmpc_deploy PRIVATE CLI11::CLI11 bmpc::bmpc bmpc_build_options Threads::Threads)
 
 add_executable(bmpc_custom_env custom_env/main.cpp)
-target_link_libraries(bmpc_custom_env PRIVATE bmpc::bmpc bmpc_build_options Threads::Threads)
+target_link_libraries(bmpc_custom_env PRIVATE CLI11::CLI11 bmpc::bmpc bmpc_build_options Threads::Threads)
 
 add_executable(bmpc_hand_model hand_model/main.cpp)
-target_link_libraries(bmpc_hand_model PRIVATE bmpc::bmpc bmpc_build_options Threads::Threads)
+target_link_libraries(bmpc_hand_model PRIVATE CLI11::CLI11 bmpc::bmpc bmpc_build_options Threads::Threads)
 
 if(BMPC_BUILD_TESTS)
   add_test(NAME "example: deploy" COMMAND bmpc_deploy --policy-steps 500 --planner-steps 20 --threads 1 --episodes 1)
@@ -43,15 +46,13 @@ endif()
 
 endif()
 
-if(BMPC_BUILD_TESTS)
-  get_directory_property(example_tests TESTS)
-  if(example_tests)
-    set_tests_properties(${example_tests} PROPERTIES LABELS example)
-  endif()
-endif()
+bmpc_label_folder_tests(example)
 
 # DeepMind Control tasks in MuJoCo, and the bmpc-train / bmpc-eval programs.
 option(BMPC_BUILD_MUJOCO "Build the MuJoCo tasks and bmpc-train / bmpc-eval (needs libmujoco-dev)" ON)
 if(BMPC_BUILD_MUJOCO)
+  bmpc_find_optional(mujoco 2.2 CONFIG)
+endif()
+if(BMPC_BUILD_MUJOCO AND mujoco_FOUND)
   add_subdirectory(mujoco)
 endif()

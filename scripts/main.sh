@@ -7,7 +7,7 @@ source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 
 bmpc_require_packages
 # The cpu preset for every task size (the other presets: -DBMPC_DMC_PRESETS="cpu;small;1m;5m").
-bmpc_build -DBMPC_BUILD_TESTS=OFF -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF \
+bmpc_build -DBMPC_REQUIRE_ALL=ON -DBMPC_BUILD_TESTS=OFF -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF \
   -DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES="3x1;5x1;6x1;6x2;9x2;8x2;17x6;24x6;15x4" -DBMPC_DMC_RECIPES=bmpc \
   -- bmpc-train bmpc-eval
 out="$BMPC_ROOT/out/cartpole-swingup"

@@ -25,19 +25,19 @@ for stage in $stages; do
   case "$stage" in
     release)
       BMPC_BUILD_DIR="$BMPC_ROOT/build/release"
-      bmpc_build -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=ON -DBMPC_KERNELS=libxsmm \
+      bmpc_build -DBMPC_REQUIRE_ALL=ON -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=ON -DBMPC_KERNELS=libxsmm \
         "${dmc[@]}"
       run_stage release "$@" ;;
     sanitize)
       BMPC_BUILD_DIR="$BMPC_ROOT/build/sanitize"
       # The MuJoCo tasks without agents: bmpc-train's runs use the full planner of docs/algorithm.md,
       # too slow under the sanitizers (their library code is tested there on its own).
-      bmpc_build -DBMPC_SANITIZE=ON -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF \
+      bmpc_build -DBMPC_REQUIRE_ALL=ON -DBMPC_SANITIZE=ON -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF \
         -DBMPC_INSTALL=OFF -DBMPC_KERNELS=eigen -DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES=""
       run_stage sanitize ;;
     fuzz)
       BMPC_BUILD_DIR="$BMPC_ROOT/build/fuzz"
-      bmpc_build -DCMAKE_CXX_COMPILER=clang++-14 -DBMPC_BUILD_FUZZERS=ON -DBMPC_BUILD_TESTS=OFF \
+      bmpc_build -DBMPC_REQUIRE_ALL=ON -DCMAKE_CXX_COMPILER=clang++-14 -DBMPC_BUILD_FUZZERS=ON -DBMPC_BUILD_TESTS=OFF \
         -DBMPC_BUILD_EXAMPLES=OFF -DBMPC_BUILD_BENCHMARKS=OFF -DBMPC_INSTALL=OFF
       # The fuzzers side by side, one core each, after the seed corpus is written.
       run_stage fuzz ;;

@@ -1,4 +1,3 @@
-find_package(Catch2 2.13 REQUIRED)
 include(Catch)
 # Every program here builds at the tests' optimisation level (the top-level CMakeLists.txt).
 set_property(DIRECTORY PROPERTY BMPC_TEST_PROGRAM ON)
@@ -57,7 +56,6 @@ bmpc_add_test(nn_tests unit
   nn/mlp_test.cpp
   nn/optim_test.cpp)
 find_package(Threads REQUIRED)
-find_package(nlohmann_json 3 REQUIRED)
 bmpc_add_test(model_tests unit model/golden_test.cpp model/tdmpc2_golden_test.cpp model/learner_test.cpp
   model/recipes_test.cpp)
 target_link_libraries(model_tests PRIVATE nlohmann_json::nlohmann_json Threads::Threads)
@@ -139,11 +137,17 @@ add_test(NAME "package: install and find_package"
 set_tests_properties("package: install and find_package" PROPERTIES LABELS tooling)
 
 # The API reference builds without a single Doxygen warning.
-find_program(DOXYGEN doxygen REQUIRED)
-add_test(NAME "docs: doxygen without warnings"
-  COMMAND ${CMAKE_COMMAND} -DDOXYGEN=${DOXYGEN} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
-    -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/doxygen -P ${CMAKE_CURRENT_SOURCE_DIR}/doxygen/check.cmake)
-set_tests_properties("docs: doxygen without warnings" PROPERTIES LABELS tooling)
+find_program(DOXYGEN doxygen)
+if(DOXYGEN)
+  add_test(NAME "docs: doxygen without warnings"
+    COMMAND ${CMAKE_COMMAND} -DDOXYGEN=${DOXYGEN} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+      -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/doxygen -P ${CMAKE_CURRENT_SOURCE_DIR}/doxygen/check.cmake)
+  set_tests_properties("docs: doxygen without warnings" PROPERTIES LABELS tooling)
+elseif(BMPC_REQUIRE_ALL)
+  message(FATAL_ERROR "bmpc: doxygen not found (BMPC_REQUIRE_ALL is on)")
+else()
+  message(STATUS "bmpc: doxygen not found: the API reference check is left out")
+endif()
 
 # Its own executable: it replaces the global allocation functions to count them.
 bmpc_add_test(allocation_tests unit planning/no_allocation_test.cpp)

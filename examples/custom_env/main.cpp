@@ -8,6 +8,7 @@
 // evaluates one episode: a quick check that the wiring works (the test suite runs it
 // so), not a setting to learn with.
 
+#include <CLI/CLI.hpp>
 #include <bmpc/bmpc.hpp>
 #include <algorithm>
 #include <cmath>
@@ -77,16 +78,11 @@ int main(int argc, char** argv) try {
   long steps = 5000;
   bool light = false;
   std::string out = "out/custom_env";
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (i + 1 < argc && a == "--steps") steps = std::strtol(argv[++i], nullptr, 10);
-    else if (i + 1 < argc && a == "--out") out = argv[++i];
-    else if (a == "--light") light = true;
-    else {
-      std::fprintf(stderr, "usage: %s [--steps N] [--out DIR] [--light]\n", argv[0]);
-      return 2;
-    }
-  }
+  CLI::App app{"Trains BMPC on a new environment written in this file: a motor servo."};
+  app.add_option("--steps", steps, "agent steps")->capture_default_str()->check(CLI::Range(1L, 1L << 40));
+  app.add_option("--out", out, "output folder")->capture_default_str();
+  app.add_flag("--light", light, "a light planner and batch: a quick check of the wiring, not for learning");
+  CLI11_PARSE(app, argc, argv);
 
   // Step 4: the agent. Every default is docs/algorithm.md's; only what depends on the
   // task is set here (the episode length sets the discount, the seed phase and the

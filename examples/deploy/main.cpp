@@ -14,6 +14,7 @@
 // Without --model the weights are freshly initialised: the latency is the same, the
 // returns mean nothing.
 
+#include <CLI/CLI.hpp>
 #include <bmpc/bmpc.hpp>
 #include <algorithm>
 #include <chrono>
@@ -179,41 +180,29 @@ int run(const Options& o, const char* name) {
   return 0;
 }
 
-double positive(const char* flag, const char* value) {
-  char* end = nullptr;
-  const double v = std::strtod(value, &end);
-  if (end == value || *end != '\0' || !(v > 0)) {
-    std::fprintf(stderr, "%s needs a positive number, got '%s'\n", flag, value);
-    std::exit(2);
-  }
-  return v;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) try {
   Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    const bool has = i + 1 < argc;
-    if (has && a == "--preset") o.preset = argv[++i];
-    else if (has && a == "--model") o.model = argv[++i];
-    else if (has && a == "--threads") o.threads = static_cast<int>(positive("--threads", argv[++i]));
-    else if (has && a == "--policy-steps") o.policy_steps = static_cast<long>(positive("--policy-steps", argv[++i]));
-    else if (has && a == "--policy-rate") o.policy_rate = positive("--policy-rate", argv[++i]);
-    else if (has && a == "--planner-steps") o.planner_steps = static_cast<long>(positive("--planner-steps", argv[++i]));
-    else if (has && a == "--planner-rate") o.planner_rate = positive("--planner-rate", argv[++i]);
-    else if (has && a == "--budget-ms") o.budget_ms = positive("--budget-ms", argv[++i]);
-    else if (has && a == "--episodes") o.episodes = static_cast<long>(positive("--episodes", argv[++i]));
-    else {
-      std::fprintf(stderr,
-                   "usage: %s [--preset point_mass|small|1m] [--model FILE] [--threads T]\n"
-                   "          [--policy-steps N] [--policy-rate HZ] [--planner-steps N] [--planner-rate HZ]\n"
-                   "          [--budget-ms MS] [--episodes N]\n",
-                   argv[0]);
-      return 2;
-    }
-  }
+  CLI::App app{"Runs an exported model in fixed-rate control loops: the network policy and the MPC planner."};
+  app.add_option("--preset", o.preset, "model sizes: point_mass, small or 1m")->capture_default_str()
+      ->check(CLI::IsMember({"point_mass", "small", "1m"}));
+  app.add_option("--model", o.model, "policy.bin or checkpoint.bin to load (default: a freshly initialised model)")
+      ->check(CLI::ExistingFile);
+  app.add_option("--threads", o.threads, "planner threads")->capture_default_str()->check(CLI::Range(1, 256));
+  app.add_option("--policy-steps", o.policy_steps, "control steps of the network policy's loop")
+      ->capture_default_str()->check(CLI::Range(1L, 1L << 40));
+  app.add_option("--policy-rate", o.policy_rate, "the network policy's rate in Hz")->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--planner-steps", o.planner_steps, "control steps of the planner's loops")
+      ->capture_default_str()->check(CLI::Range(1L, 1L << 40));
+  app.add_option("--planner-rate", o.planner_rate, "the planner's rate in Hz")->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--budget-ms", o.budget_ms, "the planner's time budget per step (default: 90 % of its period)")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--episodes", o.episodes, "episodes of returns, full plan against budgeted (0: none)")
+      ->capture_default_str()->check(CLI::Range(0L, 1L << 20));
+  CLI11_PARSE(app, argc, argv);
   if (o.preset == "point_mass") return run<examples::point_mass_dims>(o, "point_mass");
   if (o.preset == "small") return run<bmpc::PresetSmall<4, 2>>(o, "small");
   if (o.preset == "1m") return run<bmpc::Preset1M<4, 2>>(o, "1m");

@@ -3,6 +3,7 @@
 //
 //   bmpc_fit_function [--steps N] [--batch B] [--seed S]
 
+#include <CLI/CLI.hpp>
 #include <bmpc/bmpc.hpp>
 #include <chrono>
 #include <cmath>
@@ -29,30 +30,16 @@ void sample(bmpc::Rng& rng, Batch<float, 2>& x, Batch<float, 1>& t) {
   }
 }
 
-long parse(const char* flag, const char* value) {
-  char* end = nullptr;
-  const long v = std::strtol(value, &end, 10);
-  if (end == value || *end != '\0' || v <= 0) {
-    std::fprintf(stderr, "%s needs a positive integer, got '%s'\n", flag, value);
-    std::exit(2);
-  }
-  return v;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
   long steps = 3000, batch = 256, seed = 1;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (i + 1 < argc && arg == "--steps") steps = parse("--steps", argv[++i]);
-    else if (i + 1 < argc && arg == "--batch") batch = parse("--batch", argv[++i]);
-    else if (i + 1 < argc && arg == "--seed") seed = parse("--seed", argv[++i]);
-    else {
-      std::fprintf(stderr, "usage: %s [--steps N] [--batch B] [--seed S]\n", argv[0]);
-      return 2;
-    }
-  }
+  CLI::App app{"Fits a small MLP to a 2-D function with the library's layers, backprop and Adam."};
+  app.add_option("--steps", steps, "Adam steps")->capture_default_str()->check(CLI::Range(1L, 1L << 40));
+  app.add_option("--batch", batch, "samples per step")->capture_default_str()->check(CLI::Range(1L, 1L << 20));
+  app.add_option("--seed", seed, "seed of the data and the initialisation")->capture_default_str()
+      ->check(CLI::Range(0L, 1L << 40));
+  CLI11_PARSE(app, argc, argv);
 
   Net net;
   bmpc::Rng rng(static_cast<std::uint64_t>(seed));

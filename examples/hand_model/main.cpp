@@ -8,6 +8,7 @@
 // It prints the closed-loop cost of the planner next to the LQR controller's (clipped
 // to the same force bound) and the planner's latency against the control period.
 
+#include <CLI/CLI.hpp>
 #include <bmpc/planning/mppi.hpp>
 #include <algorithm>
 #include <chrono>
@@ -113,32 +114,17 @@ static_assert(bmpc::check_planning_model<DoubleIntegrator>());
 
 double stage_cost(double p, double v, double u) { return kQp * p * p + kQv * v * v + kR * u * u; }
 
-double positive(const char* flag, const char* value) {
-  char* end = nullptr;
-  const double x = std::strtod(value, &end);
-  if (end == value || *end != '\0' || !(x > 0)) {
-    std::fprintf(stderr, "%s needs a positive number, got '%s'\n", flag, value);
-    std::exit(2);
-  }
-  return x;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) try {
   long steps = 100;
   double rate = 50.0;
   int threads = 1;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (i + 1 < argc && a == "--steps") steps = static_cast<long>(positive("--steps", argv[++i]));
-    else if (i + 1 < argc && a == "--rate") rate = positive("--rate", argv[++i]);
-    else if (i + 1 < argc && a == "--threads") threads = static_cast<int>(positive("--threads", argv[++i]));
-    else {
-      std::fprintf(stderr, "usage: %s [--steps N] [--rate HZ] [--threads T]\n", argv[0]);
-      return 2;
-    }
-  }
+  CLI::App app{"MPPI over a hand-written model: a double integrator with an LQR terminal value."};
+  app.add_option("--steps", steps, "control steps")->capture_default_str()->check(CLI::Range(1L, 1L << 40));
+  app.add_option("--rate", rate, "control rate in Hz")->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--threads", threads, "planner threads")->capture_default_str()->check(CLI::Range(1, 256));
+  CLI11_PARSE(app, argc, argv);
 
   const DoubleIntegrator model;
   bmpc::MppiConfig config;

@@ -1,7 +1,6 @@
 # MuJoCo re-creations of DeepMind Control tasks, and the bmpc-train / bmpc-eval programs.
 
-find_package(mujoco 2.2 REQUIRED CONFIG)
-find_package(CLI11 REQUIRED CONFIG)
+# mujoco and CLI11 are found by examples/CMakeLists.txt.
 find_package(Threads REQUIRED)
 
 # The tasks: plain code compiled once, no agent inside, and portable (no -march=native),
@@ -32,9 +31,10 @@ set(BMPC_DMC_SIZES "3x1;5x1;6x1;6x2;9x2;8x2;17x6;24x6;15x4" CACHE STRING
 # policy count); recipes of one shape share it (tdmpc2 and variant3, variant1 and variant2).
 set(BMPC_DMC_RECIPES "bmpc;tdmpc2" CACHE STRING
   "Recipes compiled into bmpc-train/bmpc-eval (any of bmpc, tdmpc2, variant1, variant2, variant3, variant3_released)")
-# Without any agent size (the sanitizer build tests the tasks alone) there are no programs.
-if(BMPC_DMC_SIZES STREQUAL "")
-  message(STATUS "bmpc: BMPC_DMC_SIZES is empty: the MuJoCo tasks without bmpc-train and bmpc-eval")
+# Without any agent size (the sanitizer build tests the tasks alone) or without CLI11
+# there are no programs.
+if(BMPC_DMC_SIZES STREQUAL "" OR NOT CLI11_FOUND)
+  message(STATUS "bmpc: the MuJoCo tasks without bmpc-train and bmpc-eval (BMPC_DMC_SIZES empty or no CLI11)")
   return()
 endif()
 
@@ -199,9 +199,4 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
       PASS_REGULAR_EXPRESSION "pendulum-swingup +bmpc +MPC +2 +500 +[0-9.]+  \\[[0-9.-]+, [0-9.-]+\\].*wrote .*curves.png")
   endif()
 endif()
-if(BMPC_BUILD_TESTS)
-  get_directory_property(program_tests TESTS)
-  if(program_tests)
-    set_tests_properties(${program_tests} PROPERTIES LABELS mujoco)
-  endif()
-endif()
+bmpc_label_folder_tests(mujoco)

@@ -4,9 +4,9 @@
 //
 //   bmpc_point_mass [--preset point_mass|1m] [--steps N] [--seed S] [--threads T] [--out DIR] [--resume FILE]
 
+#include <CLI/CLI.hpp>
 #include <bmpc/bmpc.hpp>
 #include <cstdio>
-#include <cstdlib>
 #include <exception>
 #include <string>
 #include <unistd.h>
@@ -14,16 +14,6 @@
 #include "point_mass/dims.hpp"
 
 namespace {
-
-long number(const char* flag, const char* value) {
-  char* end = nullptr;
-  const long v = std::strtol(value, &end, 10);
-  if (end == value || *end != '\0' || v < 0) {
-    std::fprintf(stderr, "%s needs a non-negative integer, got '%s'\n", flag, value);
-    std::exit(2);
-  }
-  return v;
-}
 
 struct Options {
   long steps = 2000, seed = 1, threads = 2;
@@ -69,23 +59,18 @@ int train(const Options& o) {
 int main(int argc, char** argv) try {
   Options o;
   std::string preset = "point_mass";
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (i + 1 < argc && arg == "--steps") o.steps = number("--steps", argv[++i]);
-    else if (i + 1 < argc && arg == "--seed") o.seed = number("--seed", argv[++i]);
-    else if (i + 1 < argc && arg == "--threads") o.threads = number("--threads", argv[++i]);
-    else if (i + 1 < argc && arg == "--out") o.out = argv[++i];
-    else if (i + 1 < argc && arg == "--resume") o.resume = argv[++i];
-    else if (i + 1 < argc && arg == "--preset") preset = argv[++i];
-    else {
-      std::fprintf(stderr, "usage: %s [--preset point_mass|1m] [--steps N] [--seed S] [--threads T] [--out DIR] [--resume FILE]\n", argv[0]);
-      return 2;
-    }
-  }
+  CLI::App app{"Trains BMPC on the point-mass toy environment."};
+  app.add_option("--preset", preset, "model sizes: point_mass (small) or 1m (TD-MPC2's 1M model)")
+      ->capture_default_str()->check(CLI::IsMember({"point_mass", "1m"}));
+  app.add_option("--steps", o.steps, "agent steps")->capture_default_str()->check(CLI::Range(1L, 1L << 40));
+  app.add_option("--seed", o.seed, "seed of the agent and the environment")->capture_default_str()
+      ->check(CLI::Range(0L, 1L << 40));
+  app.add_option("--threads", o.threads, "planner threads")->capture_default_str()->check(CLI::Range(1L, 256L));
+  app.add_option("--out", o.out, "output folder")->capture_default_str();
+  app.add_option("--resume", o.resume, "continue from this checkpoint")->check(CLI::ExistingFile);
+  CLI11_PARSE(app, argc, argv);
   if (preset == "point_mass") return train<examples::point_mass_dims>(o);
-  if (preset == "1m") return train<bmpc::Preset1M<4, 2>>(o);
-  std::fprintf(stderr, "unknown preset '%s' (known: point_mass, 1m)\n", preset.c_str());
-  return 2;
+  return train<bmpc::Preset1M<4, 2>>(o);
 } catch (const std::exception& e) {
   std::fprintf(stderr, "error: %s\n", e.what());
   return 1;

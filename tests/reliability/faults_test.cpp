@@ -456,5 +456,33 @@ TEST_CASE("a stop request ends the run at the episode end with a checkpoint, and
   const bool same_checkpoint =
       read_text(dir / "stopped" / "checkpoint.bin") == read_text(dir / "whole" / "checkpoint.bin");
   CHECK(same_checkpoint);
+
+  // A request during an evaluation (the first, at step 0) stops the run after it,
+  // before another episode starts; resuming does not evaluate again.
+  stop = false;
+  {
+    Agent<kDims> agent(light_config(), 200);
+    StopsAfter train_env, eval_env;
+    eval_env.stop = &stop;
+    eval_env.steps_left = 10;
+    TrainerConfig run = quiet_run(200, dir / "stopped_in_eval");
+    run.stop_requested = &stop;
+    Trainer trainer(agent, train_env, eval_env, run);
+    trainer.run();
+    CHECK(trainer.state().step == 0);
+    CHECK(trainer.state().evaluations == 1);
+  }
+  {
+    stop = false;
+    Agent<kDims> agent(light_config(), 200);
+    PointMass train_env, eval_env;
+    Trainer trainer(agent, train_env, eval_env, quiet_run(200, dir / "stopped_in_eval"));
+    trainer.resume(trainer.checkpoint_path());
+    trainer.run();
+  }
+  CHECK(read_text(dir / "stopped_in_eval" / "metrics.csv") == read_text(dir / "whole" / "metrics.csv"));
+  const bool same_after_eval_stop =
+      read_text(dir / "stopped_in_eval" / "checkpoint.bin") == read_text(dir / "whole" / "checkpoint.bin");
+  CHECK(same_after_eval_stop);
   fs::remove_all(dir);
 }

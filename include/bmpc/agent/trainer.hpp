@@ -177,6 +177,7 @@ struct EvalResult {
 /// does not skew them for the rest of the run.
 class RecentRate {
  public:
+  /// A rate over about the last `window_seconds`.
   explicit RecentRate(double window_seconds = 60.0) : window_(window_seconds) {}
 
   /// Records that the run reached `step` at `seconds` (non-decreasing).
@@ -271,7 +272,10 @@ class Trainer {
     start_step_ = state_.step;
     const long seed_steps = agent_.config().seed_steps;
     while (state_.step < config_.total_steps && !stopping()) {
-      if (state_.step >= state_.next_eval) evaluate_all();
+      if (state_.step >= state_.next_eval) {
+        evaluate_all();
+        if (stopping()) break;  // requested during the evaluation: stop before the next episode
+      }
       run_episode(seed_steps);
       // The last episode's checkpoint is the final one, written after the final evaluation.
       if (config_.checkpoint_every > 0 && !config_.output_dir.empty() && state_.step < config_.total_steps &&
@@ -481,7 +485,9 @@ class Trainer {
     make_output_dir();
     io::write_file_atomically(config_path(), "Trainer", config_text());
     const auto path = metrics_path();
-    bool fresh = state_.step == 0 || !std::filesystem::exists(path);
+    // A new run starts the file; a resumed one (even at step 0, stopped after its first
+    // evaluation) keeps what its checkpoint has seen.
+    bool fresh = (state_.step == 0 && state_.evaluations == 0) || !std::filesystem::exists(path);
     if (!fresh) {
       // Resuming: drop the rows written after the checkpoint (they are run again), in a
       // copy renamed over the file, so that an interruption here loses nothing.
