@@ -1,14 +1,18 @@
 #!/usr/bin/env bash
 # Installs what is missing, then builds and runs the whole test suite in three builds:
-#   release   everything in Release (build/release), the layers' products with libxsmm
+#   release   the library, examples and programs in Release (build/release), the layers'
+#             products with libxsmm, and their tests
+#   tooling   in the same tree: the benchmarks and the checks of the build itself (every
+#             header on its own, compile-error cases, install and find_package, Doxygen,
+#             valgrind on the MuJoCo tasks)
 #   sanitize  the library's tests and the MuJoCo tasks' under AddressSanitizer +
 #             UndefinedBehaviorSanitizer with Eigen's assertions on (build/sanitize),
 #             the products with Eigen's kernel: CI tests both kernel paths
 #   fuzz      the libFuzzer targets with clang, each fuzzing for 60 s (build/fuzz)
-# BMPC_TEST_STAGES picks some (default: all three); extra arguments go to the release ctest.
+# BMPC_TEST_STAGES picks some (default: all four); extra arguments go to the release ctest.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 
-stages="${BMPC_TEST_STAGES:-release sanitize fuzz}"
+stages="${BMPC_TEST_STAGES:-release tooling sanitize fuzz}"
 case " $stages " in
   *" fuzz "*) bmpc_require_packages clang-14 libclang-rt-14-dev ;;  # libFuzzer
   *) bmpc_require_packages ;;
@@ -25,9 +29,14 @@ for stage in $stages; do
   case "$stage" in
     release)
       BMPC_BUILD_DIR="$BMPC_ROOT/build/release"
-      bmpc_build -DBMPC_REQUIRE_ALL=ON -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=ON -DBMPC_KERNELS=libxsmm \
-        "${dmc[@]}"
-      run_stage release "$@" ;;
+      bmpc_build -DBMPC_REQUIRE_ALL=ON -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF \
+        -DBMPC_KERNELS=libxsmm "${dmc[@]}"
+      run_stage release -LE tooling "$@" ;;
+    tooling)
+      BMPC_BUILD_DIR="$BMPC_ROOT/build/release"
+      bmpc_build -DBMPC_REQUIRE_ALL=ON -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=ON \
+        -DBMPC_KERNELS=libxsmm "${dmc[@]}" -- all bmpc_header_check
+      run_stage tooling -L tooling ;;
     sanitize)
       BMPC_BUILD_DIR="$BMPC_ROOT/build/sanitize"
       # The MuJoCo tasks without agents: bmpc-train's runs use the full planner of docs/algorithm.md,
@@ -41,6 +50,6 @@ for stage in $stages; do
         -DBMPC_BUILD_EXAMPLES=OFF -DBMPC_BUILD_BENCHMARKS=OFF -DBMPC_INSTALL=OFF
       # The fuzzers side by side, one core each, after the seed corpus is written.
       run_stage fuzz ;;
-    *) echo "error: unknown stage '$stage' in BMPC_TEST_STAGES (known: release sanitize fuzz)" >&2; exit 2 ;;
+    *) echo "error: unknown stage '$stage' in BMPC_TEST_STAGES (known: release tooling sanitize fuzz)" >&2; exit 2 ;;
   esac
 done

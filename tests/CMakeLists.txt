@@ -87,7 +87,8 @@ foreach(header IN LISTS bmpc_public_headers)
   file(CONFIGURE OUTPUT ${tu} CONTENT "#include \"${header}\"\n#include \"${header}\"\n")
   list(APPEND header_check_sources ${tu})
 endforeach()
-add_library(bmpc_header_check OBJECT ${header_check_sources})
+# Built on request (scripts/test.sh's tooling stage): `--target bmpc_header_check`.
+add_library(bmpc_header_check OBJECT EXCLUDE_FROM_ALL ${header_check_sources})
 target_link_libraries(bmpc_header_check PRIVATE bmpc_test_options)
 
 # Compile-error tests: each failing case must fail with the stated message, and its
