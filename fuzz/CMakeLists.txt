@@ -1,5 +1,5 @@
 # libFuzzer targets for the parsers of external input (docs/reliability.md): the
-# checkpoint loader, the metrics.csv reader of a resumed run, and the programs' command
+# checkpoint loader, the metrics.csv check of a resumed run, and the programs' command
 # lines and configuration text. Each is a ctest test that fuzzes for BMPC_FUZZ_SECONDS from a seed
 # corpus of real files (written by bmpc_fuzz_seeds, or kept in corpus/).
 
@@ -35,7 +35,7 @@ function(bmpc_add_fuzzer name source seeds title)
     ENVIRONMENT "UBSAN_OPTIONS=print_stacktrace=1;ASAN_OPTIONS=detect_leaks=1")
 endfunction()
 bmpc_add_fuzzer(bmpc_fuzz_checkpoint checkpoint_fuzz.cpp checkpoint "checkpoint loader")
-bmpc_add_fuzzer(bmpc_fuzz_metrics metrics_fuzz.cpp metrics "metrics.csv reader")
+bmpc_add_fuzzer(bmpc_fuzz_metrics metrics_fuzz.cpp metrics "metrics.csv check on resume")
 bmpc_add_fuzzer(bmpc_fuzz_command_line command_line_fuzz.cpp command_line "command lines and configuration text")
 target_include_directories(bmpc_fuzz_command_line PRIVATE ${PROJECT_SOURCE_DIR}/examples/mujoco)
 target_link_libraries(bmpc_fuzz_command_line PRIVATE CLI11::CLI11)

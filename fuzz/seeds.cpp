@@ -38,11 +38,13 @@ int main(int argc, char** argv) {
 
     std::ifstream in(trainer.metrics_path(), std::ios::binary);
     const std::string csv{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-    const std::int64_t positions[][2] = {{200, 300}, {100, 100}, {150, 200}};
-    for (const auto& p : positions) {
-      std::ofstream seed(out / "metrics" / ("at_" + std::to_string(p[0]) + "_" + std::to_string(p[1]) + ".bin"),
-                         std::ios::binary);
-      seed.write(reinterpret_cast<const char*>(p), 16);
+    // The size the checkpoint recorded, one a line earlier, and one past the end.
+    const std::int64_t recorded = trainer.state().metrics_bytes;
+    const std::int64_t sizes[] = {recorded, static_cast<std::int64_t>(csv.rfind('\n', recorded - 2) + 1),
+                                  static_cast<std::int64_t>(csv.size()) + 10};
+    for (const std::int64_t bytes : sizes) {
+      std::ofstream seed(out / "metrics" / ("bytes_" + std::to_string(bytes) + ".bin"), std::ios::binary);
+      seed.write(reinterpret_cast<const char*>(&bytes), 8);
       seed << csv;
     }
     fs::remove_all(out / "run");

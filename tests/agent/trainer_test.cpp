@@ -119,3 +119,94 @@ TEST_CASE("metrics values are written with shortest round-trip precision", "[tra
   CHECK(field.size() > 8);
   fs::remove_all(dir);
 }
+
+namespace {
+// Records every report, checks their order, and asks to stop after `stop_after` episodes.
+struct Recorder : TrainerObserver {
+  long run_begin = 0, run_end = 0, steps = 0, updates = 0, pretraining_steps_seen = 0, episodes = 0, evaluations = 0,
+       checkpoints = 0, eval_steps = 0, eval_episodes_ended = 0;
+  long stop_after = -1;
+  std::vector<double> returns;
+  std::vector<long> eval_episode_lengths;
+  long last_step = 0;  // on_step reports the step count after the step
+  void on_run_begin(const RunInfo&) override { ++run_begin; }
+  void on_step(const RunInfo& r) override {
+    CHECK(r.state.step == last_step + 1);  // every step, in order
+    last_step = r.state.step;
+    ++steps;
+  }
+  void on_update(const RunInfo&, const UpdateInfo<float>&) override { ++updates; }
+  void on_episode_end(const RunInfo&, const EpisodeReport& e) override {
+    CHECK(e.dropped == nullptr);
+    returns.push_back(e.episode_return);
+    ++episodes;
+  }
+  void on_eval_step(const RunInfo&, const EvalStep& s) override {
+    if (s.step == 0) CHECK(eval_steps_in_episode == 0);
+    ++eval_steps;
+    ++eval_steps_in_episode;
+    if (s.last) {
+      eval_episode_lengths.push_back(s.step);
+      CHECK(eval_steps_in_episode == s.step + 1);  // the reset and every step
+      eval_steps_in_episode = 0;
+      ++eval_episodes_ended;
+    }
+  }
+  void on_evaluation(const RunInfo&, const EvalReport& e) override {
+    CHECK(e.network != nullptr);
+    ++evaluations;
+  }
+  void on_checkpoint(const RunInfo&, const fs::path& path) override {
+    CHECK(fs::exists(path));
+    ++checkpoints;
+  }
+  void on_run_end(const RunInfo&) override { ++run_end; }
+  bool should_stop(const RunInfo& r) override { return stop_after >= 0 && r.state.episode >= stop_after; }
+  long eval_steps_in_episode = 0;
+};
+}  // namespace
+
+TEST_CASE("observers see every step, update, episode, evaluation and checkpoint, and can stop a run", "[trainer]") {
+  const fs::path dir = fs::temp_directory_path() / ("bmpc_trainer_observers_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  AgentConfig config = test::light_config();
+  config.episode_length = 50;
+  config.seed_steps = 100;
+  Agent<test::kLightDims> agent(config, 300);
+  Endless env;
+  TrainerConfig run;
+  run.total_steps = 300;
+  run.eval_every = 150;
+  run.eval_episodes = 2;
+  run.checkpoint_every = 100;
+  run.output_dir = dir;
+  run.progress = nullptr;
+  Trainer trainer(agent, env, env, run);
+  Recorder seen;
+  trainer.add_observer(seen);
+  trainer.run();
+  CHECK(seen.run_begin == 1);
+  CHECK(seen.run_end == 1);
+  CHECK(seen.steps == 300);
+  // 100 pretraining updates at the seed phase's last step, then one per later step.
+  CHECK(seen.updates == 100 + 199);
+  CHECK(seen.returns == trainer.train_returns());
+  CHECK(seen.episodes == 6);
+  CHECK(seen.evaluations == 3);  // at 0, 150 and 300
+  CHECK(seen.eval_episodes_ended == 3 * 2 * 2);  // both policies
+  for (long length : seen.eval_episode_lengths) CHECK(length == 50);
+  CHECK(seen.checkpoints == 3);  // at 100, 200 and the final one
+
+  // An observer stops a run at an episode end, with a checkpoint a resume continues from.
+  fs::remove_all(dir);
+  Agent<test::kLightDims> agent2(config, 300);
+  Trainer stopped(agent2, env, env, run);
+  Recorder stopper;
+  stopper.stop_after = 3;
+  stopped.add_observer(stopper);
+  stopped.run();
+  CHECK(stopped.state().step == 150);
+  CHECK(stopper.run_end == 1);
+  CHECK(fs::exists(stopped.checkpoint_path()));
+  fs::remove_all(dir);
+}

@@ -384,26 +384,21 @@ TEST_CASE("a checkpoint with a valid checksum but inconsistent contents is rejec
   fs::remove_all(dir);
 }
 
-TEST_CASE("resuming keeps exactly the metrics rows written before the checkpoint", "[reliability]") {
-  const std::string header = std::string(metrics_header) + "\n";
-  const std::string rows =
-      "eval,0,0,,1,0,1,0\n"
-      "train,50,1,3\n"
-      "train,100,2,4\n"
-      "eval,100,2,,2,0,2,0\n"
-      "train,150,3,5\n";
-  RunState at{100, 2, 1, 100, 0};  // the checkpoint after the train row of step 100
-  CHECK(metrics_rows_up_to(header + rows, at, "m") == header + "eval,0,0,,1,0,1,0\ntrain,50,1,3\ntrain,100,2,4\n");
-  at.next_eval = 200;  // the final evaluation at 100 came before the checkpoint
-  CHECK(metrics_rows_up_to(header + rows, at, "m") == header + rows.substr(0, rows.find("train,150")));
-  // A row cut by a kill is dropped; a text without a whole header is empty.
-  CHECK(metrics_rows_up_to(header + "train,50,1,3\ntrain,10", RunState{150, 3, 1, 200, 0}, "m") ==
-        header + "train,50,1,3\n");
-  CHECK(metrics_rows_up_to("kind,step,epi", at, "m").empty());
-  CHECK_THROWS_WITH(metrics_rows_up_to("kind,step\ntrain,1\n", at, "old.csv"),
+TEST_CASE("resuming keeps exactly the metrics bytes written before the checkpoint", "[reliability]") {
+  const std::string header = metrics_header() + "\n";
+  const std::string rows = "eval,0,0,,1,0,1,0\ntrain,50,1,3\ntrain,100,2,4\n";
+  const auto size = [](const std::string& s) { return static_cast<std::int64_t>(s.size()); };
+  // The checkpoint after the train row of step 100 recorded the file's size then.
+  CHECK(metrics_prefix(header + rows + "eval,100,2,,2", size(header + rows), "m") == header + rows);
+  CHECK(metrics_prefix(header + rows, size(header + rows), "m") == header + rows);
+  CHECK(metrics_prefix(header, size(header), "m") == header);
+  CHECK_THROWS_WITH(metrics_prefix("kind,step\ntrain,1\n", 10, "old.csv"),
                     Contains("old.csv: its columns are not this version's"));
-  CHECK_THROWS_WITH(metrics_rows_up_to(header + "train,x1,1\n", at, "m.csv"),
-                    Contains("m.csv: line 2 is not a metrics row"));
+  // Shorter than recorded (not this run's file), or a size that cuts a line.
+  CHECK_THROWS_WITH(metrics_prefix(header + rows, size(header + rows) + 1, "m.csv"),
+                    Contains("m.csv: it does not match the checkpoint"));
+  CHECK_THROWS_WITH(metrics_prefix(header + rows, size(header) + 3, "m.csv"), Contains("m.csv: it does not match"));
+  CHECK_THROWS_WITH(metrics_prefix(header + rows, 0, "m.csv"), Contains("m.csv: it does not match"));
 }
 
 namespace {

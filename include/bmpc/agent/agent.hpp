@@ -30,13 +30,6 @@
 
 namespace bmpc {
 
-/// Who chooses the action.
-enum class ActingPolicy {
-  planner,  ///< MPPI with the policy prior (the MPC policy)
-  network,  ///< the network policy alone
-  random,   ///< uniform in [-1, 1] (the seed phase)
-};
-
 /// \brief How act() chooses an action.
 struct ActOptions {
   ActingPolicy policy = ActingPolicy::planner;  ///< who chooses

@@ -17,6 +17,13 @@
 
 namespace bmpc {
 
+/// Who chooses the action.
+enum class ActingPolicy {
+  planner,  ///< MPPI with the policy prior (the MPC policy)
+  network,  ///< the network policy alone
+  random,   ///< uniform in [-1, 1] (the seed phase)
+};
+
 /// \brief Everything an Agent needs besides its sizes. Defaults are
 /// docs/algorithm.md's; `resolved()` fills the values derived from the episode length
 /// and the run length.
