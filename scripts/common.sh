@@ -8,8 +8,12 @@ BMPC_JOBS="$(nproc)"
 
 # The Debian 12 packages every build needs.
 # libqhull-dev only because Debian's mujoco CMake package names its include folder.
+# Headless rendering of the MuJoCo tasks (docs/video.md): EGL and OpenGL's headers and
+# libraries (CMake's FindOpenGL with EGL also wants libOpenGL.so, from libopengl-dev),
+# Mesa's EGL and its software rasteriser, zlib for PNG.
 BMPC_PACKAGES=(cmake g++ make libeigen3-dev catch2 libbenchmark-dev nlohmann-json3-dev doxygen
-  libmujoco-dev libqhull-dev libcli11-dev python3-matplotlib valgrind libxsmm-dev)
+  libmujoco-dev libqhull-dev libcli11-dev python3-matplotlib valgrind libxsmm-dev
+  libegl-dev libgl-dev libopengl-dev libegl-mesa0 libgl1-mesa-dri zlib1g-dev)
 
 bmpc_require_packages() {
   local missing=()

@@ -174,6 +174,11 @@ endif()
 if(TARGET bmpc_dmc)
   bmpc_add_test(mujoco_tests mujoco mujoco/tolerance_test.cpp mujoco/tasks_test.cpp)
   target_link_libraries(mujoco_tests PRIVATE bmpc_dmc)
+  # Headless rendering, PNG and video (examples/mujoco/render/), where it is built.
+  if(TARGET bmpc_dmc_render)
+    bmpc_add_test(mujoco_render_tests mujoco mujoco/render_test.cpp)
+    target_link_libraries(mujoco_render_tests PRIVATE bmpc_dmc_render)
+  endif()
   # The model and data of every task are freed: no leak, no invalid access. valgrind
   # cannot run AVX-512 code, so this build of the task tests is portable.
   find_program(VALGRIND valgrind)

@@ -22,6 +22,22 @@ target_link_libraries(bmpc_dmc PUBLIC bmpc::bmpc mujoco::mujoco)
 target_compile_options(bmpc_dmc PRIVATE -Wall -Wextra -Wpedantic)
 target_compile_definitions(bmpc_dmc PRIVATE BMPC_MUJOCO_SOURCE_MODELS="${CMAKE_CURRENT_SOURCE_DIR}/models")
 
+# Headless rendering of the tasks, PNG files and videos (docs/video.md): EGL (Mesa's
+# surfaceless platform renders without X or a GPU) and zlib for PNG. Not in the
+# sanitizer build: Mesa's own allocations would trip LeakSanitizer. BMPC_HAVE_RENDER
+# tells the code that links it.
+if(NOT BMPC_SANITIZE)
+  bmpc_find_optional(OpenGL COMPONENTS EGL)
+  bmpc_find_optional(ZLIB)
+  if(TARGET OpenGL::EGL AND ZLIB_FOUND)
+    add_library(bmpc_dmc_render STATIC render/renderer.cpp render/image.cpp render/video.cpp)
+    # zlib public: the tests decode the PNG files with it.
+    target_link_libraries(bmpc_dmc_render PUBLIC bmpc_dmc ZLIB::ZLIB PRIVATE OpenGL::EGL)
+    target_compile_options(bmpc_dmc_render PRIVATE -Wall -Wextra -Wpedantic)
+    target_compile_definitions(bmpc_dmc_render PUBLIC BMPC_HAVE_RENDER=1)
+  endif()
+endif()
+
 # One agent per observation/action size and preset, each in its own translation unit
 # (an agent instantiation is the expensive part of the build). Task sizes share agents.
 set(BMPC_DMC_PRESETS "cpu;small;1m;5m" CACHE STRING "Model presets compiled into bmpc-train/bmpc-eval")
@@ -83,8 +99,12 @@ foreach(size IN LISTS BMPC_DMC_SIZES)
 endforeach()
 configure_file(programs/instances.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/instances/instances.cpp @ONLY)
 
-add_library(bmpc_dmc_agents STATIC ${instance_sources} ${CMAKE_CURRENT_BINARY_DIR}/instances/instances.cpp)
+add_library(bmpc_dmc_agents STATIC ${instance_sources} ${CMAKE_CURRENT_BINARY_DIR}/instances/instances.cpp
+  programs/recording.cpp)
 target_link_libraries(bmpc_dmc_agents PUBLIC bmpc_dmc bmpc_build_options Threads::Threads)
+if(TARGET bmpc_dmc_render)
+  target_link_libraries(bmpc_dmc_agents PUBLIC bmpc_dmc_render)  # video in bmpc-eval and bmpc-train
+endif()
 
 add_executable(bmpc-train programs/train_main.cpp)
 target_link_libraries(bmpc-train PRIVATE bmpc_dmc_agents CLI11::CLI11)
@@ -187,6 +207,21 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
       PASS_REGULAR_EXPRESSION "at step 1000 .*MPC policy: mean")
   endif()
   find_program(SYSTEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
+  find_program(FFPROBE ffprobe)
+  if(TARGET bmpc_dmc_render AND FFPROBE AND SYSTEM_PYTHON3)
+    # Headless video of a checkpoint's episode: 500 steps and the reset give 501 frames;
+    # the filmstrip holds 6 frames of 64 px with 4 px gaps.
+    set(count_frames ${FFPROBE} -v error -count_frames -select_streams v:0 -show_entries stream=nb_read_frames,width,height -of csv=p=0)
+    string(REPLACE ";" " " count_frames_text "${count_frames}")
+    add_test(NAME "bmpc-eval: a video and a filmstrip of an episode, headless" COMMAND bash -c
+      "rm -rf ${run_dir}_video && $<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 1 --policy network --threads 1 --video ${run_dir}_video --filmstrip ${run_dir}_video/strip.png --width 64 --height 64 && test \"$(${count_frames_text} ${run_dir}_video/network-episode0.mp4)\" = 64,64,501 && ${SYSTEM_PYTHON3} -c \"import struct; b = open('${run_dir}_video/strip.png', 'rb').read(); assert b[:8] == bytes([137, 80, 78, 71, 13, 10, 26, 10]); w, h = struct.unpack('>II', b[16:24]); assert (w, h) == (6 * 64 + 5 * 4, 64), (w, h); print('PASS')\"")
+    set_tests_properties("bmpc-eval: a video and a filmstrip of an episode, headless" PROPERTIES FIXTURES_REQUIRED dmc_run
+      PASS_REGULAR_EXPRESSION "network-episode0.mp4.*strip.png.*PASS")
+    add_test(NAME "bmpc-train: --video-every records evaluation episodes" COMMAND bash -c
+      "rm -rf ${run_dir}_video_train && $<TARGET_FILE:bmpc-train> --task pendulum-swingup --preset cpu --threads 1 ${light_text} --steps 1000 --seed-steps 500 --eval-every 500 --eval-episodes 1 --video-every 1000 --width 64 --height 64 --out ${run_dir}_video_train && ls ${run_dir}_video_train/videos && test \"$(${count_frames_text} ${run_dir}_video_train/videos/step-000001000-network.mp4)\" = 64,64,501 && test ! -e ${run_dir}_video_train/videos/step-000000500-network.mp4 && echo PASS")
+    set_tests_properties("bmpc-train: --video-every records evaluation episodes" PROPERTIES
+      PASS_REGULAR_EXPRESSION "step-000000000-network.mp4.*step-000001000-network.mp4.*PASS")
+  endif()
   if(SYSTEM_PYTHON3)
     add_test(NAME "plot_curves: learning curve PNG" COMMAND ${SYSTEM_PYTHON3}
       ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir} ${run_dir}_resumed --out ${run_dir}/curves.png)

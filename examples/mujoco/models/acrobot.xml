@@ -8,8 +8,14 @@
   <default>
     <joint type="hinge" axis="0 1 0" damping="0.05"/>
   </default>
+  <!-- For the videos only (docs/video.md): no physics reads textures or materials. -->
+  <asset>
+    <texture name="skybox" type="skybox" builtin="gradient" rgb1="0.4 0.6 0.8" rgb2="0 0 0" width="512" height="512"/>
+  </asset>
   <worldbody>
     <light pos="0 0 6" dir="0 0 -1"/>
+    <!-- Camera 0, the videos' view (docs/video.md). -->
+    <camera name="side" pos="0 -6 2" xyaxes="1 0 0 0 0 1"/>
     <!-- The goal the tip must reach; a site, so it has no physics. -->
     <site name="target" type="sphere" pos="0 0 4" size="0.2" rgba="1 0 0 0"/>
     <body name="upper_arm" pos="0 0 2">

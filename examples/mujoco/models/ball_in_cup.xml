@@ -6,9 +6,18 @@
   <default>
     <joint type="slide"/>
   </default>
+  <!-- For the videos only (docs/video.md): no physics reads textures or materials. -->
+  <asset>
+    <texture name="skybox" type="skybox" builtin="gradient" rgb1="0.4 0.6 0.8" rgb2="0 0 0" width="512" height="512"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.1 0.2 0.3" rgb2="0.2 0.3 0.4" width="300" height="300"
+             mark="edge" markrgb="0.8 0.8 0.8"/>
+    <material name="grid" texture="grid" texrepeat="5 5" texuniform="true" reflectance="0.2"/>
+  </asset>
   <worldbody>
     <light pos="0 0 2" dir="0 0 -1"/>
-    <geom name="ground" type="plane" size="0.6 0.2 0.1"/>
+    <!-- Camera 0, the videos' view (docs/video.md). -->
+    <camera name="side" pos="0 -1.15 0.8" xyaxes="1 0 0 0 0.23 1"/>
+    <geom name="ground" type="plane" material="grid" size="0.6 0.2 0.1"/>
     <body name="cup" pos="0 0 0.6">
       <!-- Springs pull the cup back to its rest position when not driven. -->
       <joint name="cup_x" axis="1 0 0" damping="3" stiffness="20"/>

@@ -4,9 +4,18 @@
   <option timestep="0.01" integrator="RK4">
     <flag contact="disable" energy="enable"/>
   </option>
+  <!-- For the videos only (docs/video.md): no physics reads textures or materials. -->
+  <asset>
+    <texture name="skybox" type="skybox" builtin="gradient" rgb1="0.4 0.6 0.8" rgb2="0 0 0" width="512" height="512"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.1 0.2 0.3" rgb2="0.2 0.3 0.4" width="300" height="300"
+             mark="edge" markrgb="0.8 0.8 0.8"/>
+    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0.2"/>
+  </asset>
   <worldbody>
     <light pos="0 0 6" dir="0 0 -1"/>
-    <geom name="floor" type="plane" pos="0 0 -0.05" size="4 4 0.2"/>
+    <!-- Camera 0, the videos' view (docs/video.md). -->
+    <camera name="side" pos="0 -5.5 1" xyaxes="1 0 0 0 0 1"/>
+    <geom name="floor" type="plane" material="grid" pos="0 0 -0.05" size="4 4 0.2"/>
     <geom name="rail_left" type="capsule" pos="0 0.07 1" zaxis="1 0 0" size="0.02 2"/>
     <geom name="rail_right" type="capsule" pos="0 -0.07 1" zaxis="1 0 0" size="0.02 2"/>
     <body name="cart" pos="0 0 1">

@@ -8,10 +8,21 @@
     <geom type="capsule"/>
     <site type="sphere" size="0.05"/>
   </default>
+  <!-- For the videos only (docs/video.md): no physics reads textures or materials. -->
+  <asset>
+    <texture name="skybox" type="skybox" builtin="gradient" rgb1="0.4 0.6 0.8" rgb2="0 0 0" width="512" height="512"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.1 0.2 0.3" rgb2="0.2 0.3 0.4" width="300" height="300"
+             mark="edge" markrgb="0.8 0.8 0.8"/>
+    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0.2"/>
+  </asset>
   <worldbody>
-    <light pos="0 0 4" dir="0 0 -1"/>
-    <geom name="floor" type="plane" pos="48 0 0" size="50 1 0.1"/>
+    <geom name="floor" type="plane" material="grid" pos="48 0 0" size="50 1 0.1"/>
     <body name="torso" pos="0 0 1">
+      <!-- The light follows the runner too (4 m above the floor at the start): a light fixed
+           in the world leaves the floor dark a few metres down the track. -->
+      <light pos="0 0 3" dir="0 0 -1" mode="trackcom"/>
+      <!-- Camera 0, the videos' view: from the side, following the centre of mass. -->
+      <camera name="side" pos="0 -2.8 0.3" xyaxes="1 0 0 0 0.27 1" mode="trackcom"/>
       <joint name="rootx" type="slide" axis="1 0 0" limited="false" damping="0" armature="0"/>
       <joint name="rootz" type="slide" axis="0 0 1" limited="false" damping="0" armature="0"/>
       <joint name="rooty" type="hinge" axis="0 1 0" limited="false" damping="0" armature="0"/>

@@ -8,9 +8,18 @@
   <default>
     <joint type="hinge" axis="0 0 1" damping="0.01"/>
   </default>
+  <!-- For the videos only (docs/video.md): no physics reads textures or materials. -->
+  <asset>
+    <texture name="skybox" type="skybox" builtin="gradient" rgb1="0.4 0.6 0.8" rgb2="0 0 0" width="512" height="512"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.1 0.2 0.3" rgb2="0.2 0.3 0.4" width="300" height="300"
+             mark="edge" markrgb="0.8 0.8 0.8"/>
+    <material name="grid" texture="grid" texrepeat="5 5" texuniform="true" reflectance="0.2"/>
+  </asset>
   <worldbody>
     <light pos="0 0 1" dir="0 0 -1"/>
-    <geom name="ground" type="plane" size="0.3 0.3 0.1"/>
+    <!-- Camera 0, the videos' view (docs/video.md). -->
+    <camera name="top" pos="0 0 0.75"/>
+    <geom name="ground" type="plane" material="grid" size="0.3 0.3 0.1"/>
     <!-- Walls are for looks only (contacts are off). Each plane's normal points inwards;
          its local x is world z, so size = (half height, half width). -->
     <geom name="wall_px" type="plane" pos="0.3 0 0.02" zaxis="-1 0 0" size="0.02 0.3 0.02"/>

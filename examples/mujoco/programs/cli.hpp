@@ -96,6 +96,18 @@ struct SettingOptions {
 inline const CLI::Range kPositive(1L, 1L << 40);
 inline const CLI::Range kNonNegative(0L, 1L << 40);
 
+// The camera's settings of both programs' recordings (docs/video.md).
+inline void add_camera_options(CLI::App& app, VideoOptions& v) {
+  app.add_option("--camera", v.camera, "camera of the recordings: a camera of the task's model, or free (default: its first)")
+      ->group("video");
+  app.add_option("--width", v.width, "frame width in pixels")->capture_default_str()->check(CLI::Range(16, 4096))->group("video");
+  app.add_option("--height", v.height, "frame height in pixels")->capture_default_str()->check(CLI::Range(16, 4096))->group("video");
+  app.add_option("--fps", v.fps, "video frame rate (default: the task's agent-step rate, one frame per step)")
+      ->check(CLI::PositiveNumber)->group("video");
+  app.add_option("--video-format", v.format, "mp4 (through ffmpeg; PNG frames when it is missing) or png")
+      ->capture_default_str()->check(CLI::IsMember({"mp4", "png"}))->group("video");
+}
+
 // bmpc-train's options. A later value wins, so that scripts can pass defaults and their
 // callers override them.
 inline void add_train_options(CLI::App& app, TrainOptions& o, bool& list) {
@@ -125,6 +137,10 @@ inline void add_train_options(CLI::App& app, TrainOptions& o, bool& list) {
                  "replay a run's config.toml: its settings are the defaults of every option not given")
       ->check(CLI::ExistingFile);
   app.add_flag("--list", list, "list the tasks and compiled presets, then exit");
+  app.add_option("--video-every", o.video.every,
+                 "record the first evaluation episode every this many steps into <out>/videos (0: never)")
+      ->capture_default_str()->check(kNonNegative)->group("video");
+  add_camera_options(app, o.video);
   // Every other run-time setting of the agent, its model, learner and planner, and of
   // the trainer, named as in config.toml.
   RunConfig defaults;
@@ -185,6 +201,14 @@ inline void add_eval_options(CLI::App& app, EvalOptions& o) {
   app.add_option("--seed", o.seed, "seed of the evaluation episodes and the planner")->capture_default_str()
       ->check(kNonNegative);
   app.add_option("--out", o.out, "write per-episode returns and summaries: FILE.json as JSON, otherwise CSV");
+  app.add_option("--video", o.video.dir, "write a video of every episode into this folder (<policy>-episode<k>.mp4)")
+      ->group("video");
+  app.add_option("--filmstrip", o.video.filmstrip,
+                 "write a PNG of frames across the first episode (FILE, or FILE-<policy>.png with both policies)")
+      ->group("video");
+  app.add_option("--filmstrip-frames", o.video.filmstrip_frames, "frames in the filmstrip")->capture_default_str()
+      ->check(CLI::Range(2, 64))->group("video");
+  add_camera_options(app, o.video);
 }
 
 }  // namespace programs

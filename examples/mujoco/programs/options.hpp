@@ -12,6 +12,8 @@
 #include <utility>
 #include <vector>
 
+#include "programs/recording.hpp"
+
 namespace programs {
 
 struct TrainOptions {
@@ -31,6 +33,7 @@ struct TrainOptions {
   std::filesystem::path out;
   std::filesystem::path resume;
   std::filesystem::path config;  // a config.toml to replay (--config)
+  VideoOptions video;            // --video-every and the camera's settings
   // Settings given as --<key> <value>: config.toml's key ("agent.planner.num_samples")
   // and the value as TOML text, in the order given.
   std::vector<std::pair<std::string, std::string>> settings;
@@ -49,6 +52,7 @@ struct EvalOptions {
   long seed = 1;
   long step = -1;  // the training step the file was written at (-1: not recorded)
   std::filesystem::path out;  // per-episode returns and summaries: .json, otherwise CSV
+  VideoOptions video;         // --video, --filmstrip and the camera's settings
 };
 
 // One compiled agent: sizes, preset name, the recipe whose shape it has, entry points.

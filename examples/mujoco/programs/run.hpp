@@ -11,6 +11,7 @@
 #include "dmc/control_env.hpp"
 #include "programs/options.hpp"
 #include "programs/presets.hpp"
+#include "programs/recording.hpp"
 #include "programs/report.hpp"
 #include "programs/stop_signal.hpp"
 
@@ -41,6 +42,13 @@ int train(const TrainOptions& o) {
   run.timing_columns = !o.no_timing;
   bmpc::Trainer trainer(*agent, train_env, eval_env, run);
   if (!o.resume.empty()) trainer.resume(o.resume);
+  std::unique_ptr<VideoObserver> video;
+  if (o.video.every > 0) {
+    video = std::make_unique<VideoObserver>(o.video, eval_env.inner().task().physics(),
+                                            dmc::task_info(o.task).sub_steps, dmc::kActionRepeat,
+                                            dmc::kAgentStepsPerEpisode, o.out / "videos");
+    trainer.add_observer(*video);
+  }
 
   std::printf("%s on %s (obs %d, action %d, preset %s: latent %d, mlp %d, enc %d%s), %ld steps, seed %ld, %d threads\n",
               o.recipe.c_str(), o.task.c_str(), Obs, Act, o.preset.c_str(), D.latent, D.mlp, D.enc,
@@ -65,22 +73,43 @@ int train(const TrainOptions& o) {
   return trainer.state().step < o.steps && stop_requested.load() ? stopped_exit_code() : 0;
 }
 
-// The returns of `episodes` episodes of `decide(obs, first_step)`.
+// The returns of `episodes` episodes of `decide(obs, first_step)`; with a recorder, a
+// video of each into v.dir and a filmstrip of the first at `filmstrip`.
 template <typename Env, typename Decide>
-std::vector<double> evaluate_episodes(Env& env, int episodes, long seed, Decide&& decide) {
+std::vector<double> evaluate_episodes(Env& env, int episodes, long seed, Decide&& decide, EpisodeRecorder* recorder,
+                                      const VideoOptions& v, const std::string& policy,
+                                      const std::filesystem::path& filmstrip) {
   std::vector<double> returns;
+  const dmc::Physics& physics = env.inner().task().physics();
   for (int e = 0; e < episodes; ++e) {
     auto obs = env.reset(1'000'000'007ull + static_cast<std::uint64_t>(seed) * 1000 + static_cast<std::uint64_t>(e));
+    const std::filesystem::path video = v.dir.empty() ? std::filesystem::path() : v.dir / (policy + "-episode" + std::to_string(e));
+    const std::filesystem::path strip = e == 0 ? filmstrip : std::filesystem::path();
+    const bool record = recorder != nullptr && (!video.empty() || !strip.empty());
+    if (record) {
+      recorder->begin(video, strip);
+      recorder->frame(physics, 0);
+    }
     double total = 0;
     for (int t = 0; t < dmc::kAgentStepsPerEpisode; ++t) {
       const auto r = env.step(decide(obs, t == 0));
       total += r.reward;
       obs = r.observation;
+      if (record) recorder->frame(physics, t + 1);
       if (r.terminated || r.truncated) break;
     }
+    if (record) std::printf("%s", recorder->end().c_str());
     returns.push_back(total);
   }
   return returns;
+}
+
+// The filmstrip of `policy`: the given path, or <stem>-<policy><ext> when both policies are evaluated.
+inline std::filesystem::path filmstrip_of(const EvalOptions& o, const std::string& policy) {
+  if (o.video.filmstrip.empty() || o.policy != "both") return o.video.filmstrip;
+  std::filesystem::path p = o.video.filmstrip;
+  const std::string ext = p.has_extension() ? p.extension().string() : ".png";
+  return p.replace_filename(p.stem().string() + "-" + policy + ext);
 }
 
 // Evaluates the inference model of a checkpoint or exported file: the planner with the
@@ -97,17 +126,22 @@ int evaluate(const EvalOptions& o) {
   if (o.step >= 0) std::printf(" at step %ld", o.step);
   std::printf(" (%s, preset %s): %d episodes per policy, seed %ld\n", o.task.c_str(), o.preset.c_str(), o.episodes,
               o.seed);
+  std::unique_ptr<EpisodeRecorder> recorder;
+  if (o.video.any()) {
+    recorder = std::make_unique<EpisodeRecorder>(o.video, env.inner().task().physics(), dmc::task_info(o.task).sub_steps,
+                                                 dmc::kActionRepeat, dmc::kAgentStepsPerEpisode);
+  }
   EvalReport report{o.checkpoint.string(), o.task, o.preset, o.step, o.seed, {}};
   if (o.policy != "network") {
     report.policies.push_back({"mpc", evaluate_episodes(env, o.episodes, o.seed, [&](const bmpc::Observation<Obs>& obs, bool first) {
                                  return planner.plan(file.model, obs, {.first_step = first, .noise = bmpc::Noise::none}).action;
-                               })});
+                               }, recorder.get(), o.video, "mpc", filmstrip_of(o, "mpc"))});
     print_returns("MPC policy", report.policies.back().returns);
   }
   if (o.policy != "mpc") {
     report.policies.push_back({"network", evaluate_episodes(env, o.episodes, o.seed, [&](const bmpc::Observation<Obs>& obs, bool) {
                                  return policy.act(obs);
-                               })});
+                               }, recorder.get(), o.video, "network", filmstrip_of(o, "network"))});
     print_returns("network policy", report.policies.back().returns);
   }
   if (!o.out.empty()) {
