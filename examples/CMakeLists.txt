@@ -5,9 +5,15 @@
 # They parse their command lines with CLI11 (Debian: libcli11-dev); without it they are
 # left out, and the library and its tests build as before.
 bmpc_find_optional(CLI11 CONFIG)
+if(CLI11_FOUND)
+  # CLI11 and command_line.hpp: every program's parsing and exit codes.
+  add_library(bmpc_example_cli INTERFACE)
+  target_include_directories(bmpc_example_cli INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(bmpc_example_cli INTERFACE CLI11::CLI11)
+endif()
 if(NOT BMPC_SANITIZE AND CLI11_FOUND)
 add_executable(bmpc_fit_function fit_function/main.cpp)
-target_link_libraries(bmpc_fit_function PRIVATE CLI11::CLI11 bmpc::bmpc bmpc_build_options)
+target_link_libraries(bmpc_fit_function PRIVATE bmpc_example_cli bmpc::bmpc bmpc_build_options)
 if(BMPC_BUILD_TESTS)
   add_test(NAME "example: fit_function" COMMAND bmpc_fit_function --steps 300)
   set_tests_properties("example: fit_function" PROPERTIES PASS_REGULAR_EXPRESSION "final test loss")
@@ -15,10 +21,14 @@ endif()
 
 find_package(Threads REQUIRED)
 add_executable(bmpc_point_mass point_mass/main.cpp)
-target_link_libraries(bmpc_point_mass PRIVATE CLI11::CLI11 bmpc::bmpc bmpc_build_options Threads::Threads)
+target_link_libraries(bmpc_point_mass PRIVATE bmpc_example_cli bmpc::bmpc bmpc_build_options Threads::Threads)
 if(BMPC_BUILD_TESTS)
   add_test(NAME "example: point_mass" COMMAND bmpc_point_mass --steps 600 --out ${CMAKE_CURRENT_BINARY_DIR}/point_mass_test)
   set_tests_properties("example: point_mass" PROPERTIES PASS_REGULAR_EXPRESSION "final evaluation")
+  # The examples' exit code for a command line that is not valid is 2, as for bmpc-train.
+  add_test(NAME "example: an option's value that is not valid exits with 2" COMMAND ${CMAKE_COMMAND}
+    "-DCOMMAND=$<TARGET_FILE:bmpc_point_mass>|--steps|ten" -DEXPECT_CODE=2 "-DEXPECT_ERROR=--steps: Value ten not in range"
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/mujoco/tests/exit_code.cmake)
 endif()
 
 # The point-mass example's sizes, shared with the deploy example.
@@ -26,13 +36,13 @@ target_include_directories(bmpc_point_mass PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 
 add_executable(bmpc_deploy deploy/main.cpp)
 target_include_directories(bmpc_deploy PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(bmpc_deploy PRIVATE CLI11::CLI11 bmpc::bmpc bmpc_build_options Threads::Threads)
+target_link_libraries(bmpc_deploy PRIVATE bmpc_example_cli bmpc::bmpc bmpc_build_options Threads::Threads)
 
 add_executable(bmpc_custom_env custom_env/main.cpp)
-target_link_libraries(bmpc_custom_env PRIVATE CLI11::CLI11 bmpc::bmpc bmpc_build_options Threads::Threads)
+target_link_libraries(bmpc_custom_env PRIVATE bmpc_example_cli bmpc::bmpc bmpc_build_options Threads::Threads)
 
 add_executable(bmpc_hand_model hand_model/main.cpp)
-target_link_libraries(bmpc_hand_model PRIVATE CLI11::CLI11 bmpc::bmpc bmpc_build_options Threads::Threads)
+target_link_libraries(bmpc_hand_model PRIVATE bmpc_example_cli bmpc::bmpc bmpc_build_options Threads::Threads)
 
 if(BMPC_BUILD_TESTS)
   add_test(NAME "example: deploy" COMMAND bmpc_deploy --policy-steps 500 --planner-steps 20 --threads 1 --episodes 1)

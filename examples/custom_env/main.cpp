@@ -8,7 +8,7 @@
 // evaluates one episode: a quick check that the wiring works (the test suite runs it
 // so), not a setting to learn with.
 
-#include <CLI/CLI.hpp>
+#include "command_line.hpp"
 #include <bmpc/bmpc.hpp>
 #include <algorithm>
 #include <cmath>
@@ -82,7 +82,7 @@ int main(int argc, char** argv) try {
   app.add_option("--steps", steps, "agent steps")->capture_default_str()->check(CLI::Range(1L, 1L << 40));
   app.add_option("--out", out, "output folder")->capture_default_str();
   app.add_flag("--light", light, "a light planner and batch: a quick check of the wiring, not for learning");
-  CLI11_PARSE(app, argc, argv);
+  if (const int code = examples::parse_command_line(app, argc, argv); code >= 0) return code;
 
   // Step 4: the agent. Every default is docs/algorithm.md's; only what depends on the
   // task is set here (the episode length sets the discount, the seed phase and the
@@ -125,5 +125,5 @@ int main(int argc, char** argv) try {
   return 0;
 } catch (const std::exception& e) {
   std::fprintf(stderr, "error: %s\n", e.what());
-  return 1;
+  return examples::kExitError;
 }

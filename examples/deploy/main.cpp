@@ -14,7 +14,7 @@
 // Without --model the weights are freshly initialised: the latency is the same, the
 // returns mean nothing.
 
-#include <CLI/CLI.hpp>
+#include "command_line.hpp"
 #include <bmpc/bmpc.hpp>
 #include <algorithm>
 #include <chrono>
@@ -202,13 +202,13 @@ int main(int argc, char** argv) try {
       ->check(CLI::PositiveNumber);
   app.add_option("--episodes", o.episodes, "episodes of returns, full plan against budgeted (0: none)")
       ->capture_default_str()->check(CLI::Range(0L, 1L << 20));
-  CLI11_PARSE(app, argc, argv);
+  if (const int code = examples::parse_command_line(app, argc, argv); code >= 0) return code;
   if (o.preset == "point_mass") return run<examples::point_mass_dims>(o, "point_mass");
   if (o.preset == "small") return run<bmpc::PresetSmall<4, 2>>(o, "small");
   if (o.preset == "1m") return run<bmpc::Preset1M<4, 2>>(o, "1m");
-  std::fprintf(stderr, "unknown preset '%s' (known: point_mass, small, 1m)\n", o.preset.c_str());
-  return 2;
+  std::fprintf(stderr, "error: unknown preset '%s' (known: point_mass, small, 1m)\n", o.preset.c_str());
+  return examples::kExitUsage;
 } catch (const std::exception& e) {
   std::fprintf(stderr, "error: %s\n", e.what());
-  return 1;
+  return examples::kExitError;
 }

@@ -3,7 +3,7 @@
 //
 //   bmpc_fit_function [--steps N] [--batch B] [--seed S]
 
-#include <CLI/CLI.hpp>
+#include "command_line.hpp"
 #include <bmpc/bmpc.hpp>
 #include <chrono>
 #include <cmath>
@@ -39,7 +39,7 @@ int main(int argc, char** argv) {
   app.add_option("--batch", batch, "samples per step")->capture_default_str()->check(CLI::Range(1L, 1L << 20));
   app.add_option("--seed", seed, "seed of the data and the initialisation")->capture_default_str()
       ->check(CLI::Range(0L, 1L << 40));
-  CLI11_PARSE(app, argc, argv);
+  if (const int code = examples::parse_command_line(app, argc, argv); code >= 0) return code;
 
   Net net;
   bmpc::Rng rng(static_cast<std::uint64_t>(seed));

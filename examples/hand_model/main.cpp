@@ -8,7 +8,7 @@
 // It prints the closed-loop cost of the planner next to the LQR controller's (clipped
 // to the same force bound) and the planner's latency against the control period.
 
-#include <CLI/CLI.hpp>
+#include "command_line.hpp"
 #include <bmpc/planning/mppi.hpp>
 #include <algorithm>
 #include <chrono>
@@ -124,7 +124,7 @@ int main(int argc, char** argv) try {
   app.add_option("--steps", steps, "control steps")->capture_default_str()->check(CLI::Range(1L, 1L << 40));
   app.add_option("--rate", rate, "control rate in Hz")->capture_default_str()->check(CLI::PositiveNumber);
   app.add_option("--threads", threads, "planner threads")->capture_default_str()->check(CLI::Range(1, 256));
-  CLI11_PARSE(app, argc, argv);
+  if (const int code = examples::parse_command_line(app, argc, argv); code >= 0) return code;
 
   const DoubleIntegrator model;
   bmpc::MppiConfig config;
@@ -180,5 +180,5 @@ int main(int argc, char** argv) try {
   return 0;
 } catch (const std::exception& e) {
   std::fprintf(stderr, "error: %s\n", e.what());
-  return 1;
+  return examples::kExitError;
 }

@@ -107,9 +107,9 @@ if(TARGET bmpc_dmc_render)
 endif()
 
 add_executable(bmpc-train programs/train_main.cpp)
-target_link_libraries(bmpc-train PRIVATE bmpc_dmc_agents CLI11::CLI11)
+target_link_libraries(bmpc-train PRIVATE bmpc_dmc_agents bmpc_example_cli)
 add_executable(bmpc-eval programs/eval_main.cpp)
-target_link_libraries(bmpc-eval PRIVATE bmpc_dmc_agents CLI11::CLI11)
+target_link_libraries(bmpc-eval PRIVATE bmpc_dmc_agents bmpc_example_cli)
 
 if(BMPC_INSTALL)
   install(TARGETS bmpc-train bmpc-eval RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT examples)

@@ -4,7 +4,7 @@
 //
 //   bmpc_point_mass [--preset point_mass|1m] [--steps N] [--seed S] [--threads T] [--out DIR] [--resume FILE]
 
-#include <CLI/CLI.hpp>
+#include "command_line.hpp"
 #include <bmpc/bmpc.hpp>
 #include <cstdio>
 #include <exception>
@@ -68,10 +68,10 @@ int main(int argc, char** argv) try {
   app.add_option("--threads", o.threads, "planner threads")->capture_default_str()->check(CLI::Range(1L, 256L));
   app.add_option("--out", o.out, "output folder")->capture_default_str();
   app.add_option("--resume", o.resume, "continue from this checkpoint")->check(CLI::ExistingFile);
-  CLI11_PARSE(app, argc, argv);
+  if (const int code = examples::parse_command_line(app, argc, argv); code >= 0) return code;
   if (preset == "point_mass") return train<examples::point_mass_dims>(o);
   return train<bmpc::Preset1M<4, 2>>(o);
 } catch (const std::exception& e) {
   std::fprintf(stderr, "error: %s\n", e.what());
-  return 1;
+  return examples::kExitError;
 }

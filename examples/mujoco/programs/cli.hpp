@@ -4,8 +4,6 @@
 // (its message on stderr), 2 a command line that is not valid, 128 + N a training run
 // stopped by signal N with a checkpoint (docs/mujoco.md).
 
-#include <CLI/CLI.hpp>
-
 #include <bmpc/io/config_text.hpp>
 #include <bmpc/version.hpp>
 
@@ -15,28 +13,24 @@
 #include <string>
 #include <type_traits>
 
+#include "command_line.hpp"
 #include "programs/options.hpp"
 
 namespace programs {
 
-inline constexpr int kExitError = 1;
-inline constexpr int kExitUsage = 2;
+using examples::kExitError;
+using examples::kExitUsage;
 
 inline std::string version_text() {
   return "bmpc " + std::to_string(bmpc::version_major) + "." + std::to_string(bmpc::version_minor) + "." +
          std::to_string(bmpc::version_patch);
 }
 
-// Parses the command line; returns -1 to go on, or the exit code (0 after --help or
-// --version, kExitUsage for an invalid command line, with CLI11's message).
+// Parses the command line with --version; returns -1 to go on, or the exit code
+// (examples::parse_command_line).
 inline int parse_command_line(CLI::App& app, int argc, char** argv) {
   app.set_version_flag("--version", version_text());
-  try {
-    app.parse(argc, argv);
-    return -1;
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : kExitUsage;
-  }
+  return examples::parse_command_line(app, argc, argv);
 }
 
 // A run's whole configuration as config.toml holds it: [agent] and [trainer].

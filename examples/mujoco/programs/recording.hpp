@@ -10,20 +10,9 @@
 #include <string>
 
 #include "dmc/physics.hpp"
+#include "programs/options.hpp"
 
 namespace programs {
-
-struct VideoOptions {
-  std::filesystem::path dir;  // bmpc-eval: a video per episode here; empty: none
-  std::string camera;         // a camera of the model; "": its first, "free": the free camera
-  int width = 480, height = 480;
-  double fps = 0;             // 0: one frame per agent step at the task's rate
-  std::string format = "mp4";  // mp4 (PNG frames when ffmpeg is missing) or png
-  std::filesystem::path filmstrip;  // bmpc-eval: a filmstrip PNG of the first episode per policy
-  int filmstrip_frames = 6;
-  long every = 0;             // bmpc-train: record one evaluation episode every this many steps
-  bool any() const { return !dir.empty() || !filmstrip.empty() || every > 0; }
-};
 
 // Records episodes of one task: a video of each (begin .. frame .. end), a filmstrip of
 // `filmstrip_frames` frames spread over an episode of `episode_steps` agent steps.
