@@ -232,6 +232,15 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
       ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2 --out ${run_dir}_sweep/curves.png)
     set_tests_properties("plot_curves: seeds aggregated with a 95% band" PROPERTIES FIXTURES_REQUIRED dmc_sweep
       PASS_REGULAR_EXPRESSION "pendulum-swingup +bmpc +MPC +2 +500 +[0-9.]+  \\[[0-9.-]+, [0-9.-]+\\].*wrote .*curves.png")
+    if("tdmpc2" IN_LIST BMPC_DMC_RECIPES)
+      # The report of issue-style results: BMPC's two seeds and a TD-MPC2 run in one
+      # table (seeds with an interval, one run with the evaluation std) and one gap figure.
+      add_test(NAME "plot_curves: results table and the network-planner gap figure" COMMAND bash -c
+        "${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1 ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2 ${run_dir}_tdmpc2 --out ${run_dir}_sweep/all.png --gap ${run_dir}_sweep/gap.png --markdown ${run_dir}_sweep/table.md && test -s ${run_dir}_sweep/gap.png && cat ${run_dir}_sweep/table.md")
+      set_tests_properties("plot_curves: results table and the network-planner gap figure" PROPERTIES
+        FIXTURES_REQUIRED "dmc_sweep;dmc_tdmpc2" PASS_REGULAR_EXPRESSION
+        "wrote .*gap.png.*\\| pendulum-swingup \\| bmpc \\| 2 \\| 500 \\| [0-9.]+ \\[[0-9.-]+, [0-9.-]+\\] \\|.*\\| 794.7 \\| 611.6 \\|.*\\| pendulum-swingup \\| tdmpc2 \\| 1 \\| 1000 \\| [0-9.]+ ± [0-9.]+ \\|")
+    endif()
   endif()
 endif()
 bmpc_label_folder_tests(mujoco)

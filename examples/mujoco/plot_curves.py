@@ -10,6 +10,14 @@ the steps every seed has reached; a table of the final means with their interval
 printed.
 
     plot_curves.py RUN_DIR_OR_CSV [...] --out curves.png [--task NAME] [--max-steps N]
+                   [--gap gap.png] [--markdown table.md]
+
+--gap draws the paper's central comparison: the network policy's return minus the
+planner's at every evaluation, per run, coloured by recipe (BMPC's network policy is
+meant to stay close to its planner, TD-MPC2's to lag). --markdown writes the results
+table: per task and recipe the final MPC and network returns (one seed: mean ± std over
+the evaluation episodes; several: the mean across seeds with its 95 % interval), the
+best evaluation, the wall time and rate of the runs, and the published 100k means.
 
 Uses Debian's python3-matplotlib; run it with /usr/bin/python3.
 """
@@ -64,28 +72,50 @@ def mean_ci(values):
     return mean, mean - half, mean + half
 
 
+RUN_EXTRA = {}  # label -> per-run extras: evaluation stds, wall time, last step
+
+
 def read_run(path):
     """Returns (label, task, steps, mpc, policy, recipe) of one run folder or metrics.csv."""
     csv_path = os.path.join(path, "metrics.csv") if os.path.isdir(path) else path
     folder = os.path.dirname(os.path.abspath(csv_path))
+    # A run folder's name, or a copied CSV's stem (docs/results/<task>-<preset>-s<seed>.csv).
+    stem = os.path.splitext(os.path.basename(csv_path))[0]
+    label = os.path.basename(folder) if stem == "metrics" else stem
     task, recipe = None, "bmpc"
-    config = os.path.join(folder, "config.toml")
+    # The run's config.toml, or a copy beside a copied CSV (<stem>.toml).
+    config = os.path.join(folder, "config.toml" if stem == "metrics" else stem + ".toml")
     if os.path.exists(config):
         with open(config, "rb") as f:
             settings = tomllib.load(f)
         task = settings.get("trainer", {}).get("task") or None
         recipe = settings.get("agent", {}).get("recipe", recipe)
     steps, mpc, policy = [], [], []
+    extra = {"mpc_std": [], "policy_std": [], "wall_s": 0.0, "last_step": 0}
+    number = lambda v: float(v) if v else float("nan")  # noqa: E731
+    process_wall = 0.0
     with open(csv_path, newline="") as f:
         for row in csv.DictReader(f):
+            # Wall time adds up over the processes of a resumed run (each restarts wall_s at 0).
+            if row.get("wall_s"):
+                wall = float(row["wall_s"])
+                if wall < process_wall:
+                    extra["wall_s"] += process_wall
+                process_wall = wall
+            extra["last_step"] = int(row["step"])
             if row["kind"] != "eval":
                 continue
             steps.append(int(row["step"]))
             mpc.append(float(row["eval_mpc_mean"]))
-            policy.append(float(row["eval_policy_mean"]) if row["eval_policy_mean"] else float("nan"))
+            policy.append(number(row["eval_policy_mean"]))
+            extra["mpc_std"].append(number(row["eval_mpc_std"]))
+            extra["policy_std"].append(number(row["eval_policy_std"]))
+    extra["wall_s"] += process_wall
     if not steps:
         sys.exit(f"error: {csv_path} has no evaluation rows")
-    label = os.path.basename(folder)
+    if task is None:  # no configuration: a task name at the start of the label
+        task = max((t for t in PUBLISHED if label.startswith(t)), key=len, default=None)
+    RUN_EXTRA[label] = extra
     return label, task, steps, mpc, policy, recipe
 
 
@@ -95,6 +125,8 @@ def main():
     parser.add_argument("--out", required=True, help="PNG file to write")
     parser.add_argument("--task", help="task for the reference points (default: from the run's config.toml)")
     parser.add_argument("--max-steps", type=int, help="right end of the step axis")
+    parser.add_argument("--gap", help="PNG of the network policy's return minus the planner's at every evaluation")
+    parser.add_argument("--markdown", help="write the results table as Markdown to this file")
     args = parser.parse_args()
 
     runs = [read_run(r) for r in args.runs]
@@ -154,6 +186,62 @@ def main():
     fig.tight_layout()
     fig.savefig(args.out, dpi=120)
     print(f"wrote {args.out}")
+    if args.gap:
+        plot_gap(runs, args.gap)
+    if args.markdown:
+        write_markdown(groups, args.markdown)
+
+
+def plot_gap(runs, out):
+    """The network policy's return minus the MPC policy's at every evaluation, per run."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    colours = {"bmpc": "tab:blue", "tdmpc2": "tab:red"}
+    seen = set()
+    for label, task, steps, mpc, policy, recipe in runs:
+        c = colours.get(recipe, "tab:gray")
+        name = f"{recipe}" if recipe not in seen else None
+        seen.add(recipe)
+        ax.plot(steps, [p - m for m, p in zip(mpc, policy)], "-o", color=c, markersize=3, alpha=0.8,
+                label=name)
+        ax.annotate(task or label, (steps[-1], policy[-1] - mpc[-1]), fontsize=6, color=c)
+    ax.axhline(0, color="black", linewidth=0.8)
+    ax.set_xlabel("agent steps (action repeat 2)")
+    ax.set_ylabel("network policy − MPC policy (return)")
+    ax.set_title("How far the network policy is from its planner")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    print(f"wrote {out}")
+
+
+def write_markdown(groups, out):
+    """The results table: one row per task and recipe."""
+    def hours(s):
+        return f"{s / 3600:.1f} h" if s >= 3600 else f"{s / 60:.1f} min"
+    lines = ["| task | recipe | seeds | step | MPC policy | network policy | best MPC eval | wall time, steps/s | "
+             "published BMPC 100k | published TD-MPC2 100k |", "|" + "---|" * 10]
+    for (task, recipe, *_), members in groups.items():
+        step = min(m[2][-1] for m in members)
+        cells = []
+        for column, std_key in ((3, "mpc_std"), (4, "policy_std")):
+            finals = [m[column][m[2].index(step)] for m in members]
+            if len(members) == 1:
+                std = RUN_EXTRA[members[0][0]][std_key][members[0][2].index(step)]
+                cells.append(f"{finals[0]:.1f} ± {std:.1f}")
+            else:
+                mean, lo, hi = mean_ci(finals)
+                cells.append(f"{mean:.1f} [{lo:.1f}, {hi:.1f}]")
+        best = max(max(m[3]) for m in members)
+        timing = ", ".join(f"{hours(RUN_EXTRA[m[0]]['wall_s'])} at "
+                           f"{RUN_EXTRA[m[0]]['last_step'] / RUN_EXTRA[m[0]]['wall_s']:.1f}"
+                           if RUN_EXTRA[m[0]]["wall_s"] > 0 else "?" for m in members)
+        published = PUBLISHED.get(task, {})
+        lines.append(f"| {task} | {recipe} | {len(members)} | {step} | {cells[0]} | {cells[1]} | {best:.1f} | {timing} | "
+                     f"{published.get('BMPC', ('–',))[0]} | {published.get('TD-MPC2', ('–',))[0]} |")
+    with open(out, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":
