@@ -74,9 +74,19 @@ struct RunInfo {
 
 /// The sums of one training episode's updates and plans (averages: sum / count).
 struct EpisodeStats {
-  double consistency = 0, reward = 0, value = 0, model = 0, model_norm = 0, policy = 0, policy_norm = 0,
-         policy_std = 0, kl = 0, plan_seconds = 0;
-  long updates = 0, policy_updates = 0, plans = 0;
+  double consistency = 0;   ///< consistency losses
+  double reward = 0;        ///< reward losses
+  double value = 0;         ///< value losses
+  double model = 0;         ///< weighted model losses
+  double model_norm = 0;    ///< model gradient norms before clipping
+  double policy = 0;        ///< policy losses
+  double policy_norm = 0;   ///< policy gradient norms before clipping
+  double policy_std = 0;    ///< mean policy standard deviations
+  double kl = 0;            ///< KL terms
+  double plan_seconds = 0;  ///< wall time of the acting plans
+  long updates = 0;         ///< updates that were not skipped
+  long policy_updates = 0;  ///< of those, with a policy step
+  long plans = 0;           ///< acting plans
 
   /// Adds one update's losses (a skipped update adds nothing).
   void add(const UpdateInfo<float>& info) {
