@@ -144,6 +144,20 @@ macro(bmpc_find_optional package)
   endif()
 endmacro()
 
+# Training across processes (docs/distributed.md): bmpc/distributed/mpi.hpp and the
+# programs' MPI mode, where MPI is found (Debian: libopenmpi-dev). Not in the sanitizer
+# build: OpenMPI's own allocations would trip LeakSanitizer.
+option(BMPC_MPI "Build the MPI parts where MPI is found" ON)
+if(BMPC_MPI AND NOT BMPC_SANITIZE AND (BMPC_BUILD_TESTS OR BMPC_BUILD_EXAMPLES))
+  bmpc_find_optional(MPI COMPONENTS CXX)
+  if(MPI_CXX_FOUND)
+    add_library(bmpc_mpi INTERFACE)
+    add_library(bmpc::mpi ALIAS bmpc_mpi)
+    target_link_libraries(bmpc_mpi INTERFACE bmpc MPI::MPI_CXX)
+    target_compile_definitions(bmpc_mpi INTERFACE BMPC_HAVE_MPI=1)
+  endif()
+endif()
+
 # Examples first: the tests also cover the MuJoCo tasks the examples build.
 if(BMPC_BUILD_TESTS OR BMPC_BUILD_FUZZERS)
   enable_testing()

@@ -13,10 +13,10 @@
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 
 stages="${BMPC_TEST_STAGES:-release tooling sanitize fuzz}"
-# ffmpeg (and its ffprobe) for the video tests: without it they check the PNG fallback.
+# ffmpeg (and its ffprobe) for the video tests; OpenMPI for the tests across processes.
 case " $stages " in
-  *" fuzz "*) bmpc_require_packages ffmpeg clang-14 libclang-rt-14-dev ;;  # libFuzzer
-  *) bmpc_require_packages ffmpeg ;;
+  *" fuzz "*) bmpc_require_packages ffmpeg libopenmpi-dev openmpi-bin clang-14 libclang-rt-14-dev ;;  # libFuzzer
+  *) bmpc_require_packages ffmpeg libopenmpi-dev openmpi-bin ;;
 esac
 # bmpc-train/bmpc-eval with the one agent their tests use (pendulum size, cpu preset).
 dmc=(-DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES=3x1 "-DBMPC_DMC_RECIPES=bmpc;tdmpc2")

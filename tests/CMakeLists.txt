@@ -57,7 +57,7 @@ bmpc_add_test(nn_tests unit
   nn/optim_test.cpp)
 find_package(Threads REQUIRED)
 bmpc_add_test(model_tests unit model/golden_test.cpp model/tdmpc2_golden_test.cpp model/learner_test.cpp
-  model/recipes_test.cpp)
+  model/recipes_test.cpp distributed/sharded_update_test.cpp)
 target_link_libraries(model_tests PRIVATE nlohmann_json::nlohmann_json Threads::Threads)
 target_compile_definitions(model_tests PRIVATE
   BMPC_GOLDEN_FILE="${CMAKE_CURRENT_SOURCE_DIR}/data/bmpc_tiny.json"
@@ -87,9 +87,16 @@ foreach(header IN LISTS bmpc_public_headers)
   file(CONFIGURE OUTPUT ${tu} CONTENT "#include \"${header}\"\n#include \"${header}\"\n")
   list(APPEND header_check_sources ${tu})
 endforeach()
+# mpi.hpp needs MPI: checked where it is found.
+if(NOT TARGET bmpc_mpi)
+  list(FILTER header_check_sources EXCLUDE REGEX "bmpc_distributed_mpi_hpp")
+endif()
 # Built on request (scripts/test.sh's tooling stage): `--target bmpc_header_check`.
 add_library(bmpc_header_check OBJECT EXCLUDE_FROM_ALL ${header_check_sources})
 target_link_libraries(bmpc_header_check PRIVATE bmpc_test_options)
+if(TARGET bmpc_mpi)
+  target_link_libraries(bmpc_header_check PRIVATE bmpc_mpi)
+endif()
 
 # Compile-error tests: each failing case must fail with the stated message, and its
 # twin (the same file without BMPC_COMPILE_FAIL) must compile.
@@ -151,6 +158,20 @@ else()
 endif()
 
 # Its own executable: it replaces the global allocation functions to count them.
+# Learners across MPI processes (docs/distributed.md), where MPI is found: 2 ranks, and
+# 3 (slices of unequal use) on this 2-core machine's oversubscribed cores.
+if(TARGET bmpc_mpi)
+  add_executable(bmpc_mpi_test distributed/mpi_test.cpp)
+  target_link_libraries(bmpc_mpi_test PRIVATE bmpc_mpi bmpc_test_options)
+  foreach(ranks 2 3)
+    add_test(NAME "mpi: ${ranks} ranks share a batch and agree to the bit" COMMAND ${MPIEXEC_EXECUTABLE}
+      ${MPIEXEC_NUMPROC_FLAG} ${ranks} --oversubscribe ${MPIEXEC_PREFLAGS} $<TARGET_FILE:bmpc_mpi_test>)
+    set_tests_properties("mpi: ${ranks} ranks share a batch and agree to the bit" PROPERTIES LABELS "unit;mpi"
+      PASS_REGULAR_EXPRESSION "${ranks} ranks: PASS" PROCESSORS ${ranks}
+      ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_rmaps_base_oversubscribe=1")
+  endforeach()
+endif()
+
 bmpc_add_test(allocation_tests unit planning/no_allocation_test.cpp)
 target_link_libraries(allocation_tests PRIVATE Threads::Threads)
 endif()

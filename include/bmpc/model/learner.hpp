@@ -9,12 +9,16 @@
 /// and the termination head of episodic models.
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <initializer_list>
+#include <span>
 #include <string>
 #include <vector>
 
+#include "bmpc/distributed/communicator.hpp"
 #include "bmpc/error.hpp"
 #include "bmpc/io/state.hpp"
 #include "bmpc/math/gaussian.hpp"
@@ -185,6 +189,12 @@ class Learner {
   const ModelType& model() const noexcept { return model_; }
   /// The validated configuration.
   const LearnerConfig& config() const noexcept { return config_; }
+  /// Trains together with the other ranks of `comm` (not owned; docs/distributed.md):
+  /// every update averages the gradients and losses over the ranks, and the running
+  /// scales see every rank's values. The default is single_process().
+  void set_communicator(Communicator& comm) noexcept { comm_ = &comm; }
+  /// The ranks this learner trains with.
+  Communicator& communicator() const noexcept { return *comm_; }
   /// The learner's generator (initialisation, dropout, default update noise).
   Rng& rng() noexcept { return rng_; }
   /// What the last update computed.
@@ -280,6 +290,12 @@ class Learner {
     compute_td_targets(batch, noise.td != nullptr ? *noise.td : draw_noise(n), noise.pair_td);
     info.model = model_forward(batch);
     model_backward(batch);
+    // Several ranks (docs/distributed.md): the mean of their gradients and losses, before
+    // the norm, the clip and the finiteness check, so that every rank takes the same step.
+    average(grads_);
+    average(termination_grads_);
+    average({&info.model.consistency, &info.model.reward, &info.model.value, &info.model.termination,
+             &info.model.total});
     const S norm = nn::global_norm<S>({grads_, termination_grads_});
     info.model_grad_norm = norm;
     if (!std::isfinite(info.model.total) || !std::isfinite(norm)) {
@@ -302,6 +318,8 @@ class Learner {
         loss = q_policy_forward(trace_.zs, fixed != nullptr ? *fixed : draw_noise(n + b), b, true, noise.pair_pi, k);
         q_policy_backward(b, k);
       }
+      average(state(k).grads);
+      average({&loss});
       const S pi_norm = nn::global_norm<S>({state(k).grads});
       const bool finite = std::isfinite(loss) && std::isfinite(pi_norm);
       if (finite) apply_policy_step(k);
@@ -314,6 +332,7 @@ class Learner {
         info.policy_std = tr.pi_std.mean();
         info.policy_entropy = -tr.log_prob_c.mean();
         info.kl = imitation ? tr.kl.mean() : S(0);
+        average({&info.policy_std, &info.policy_entropy, &info.kl});
       } else {
         info.policy_b_loss = loss;
         info.policy_b_updated = finite;
@@ -611,7 +630,7 @@ class Learner {
       tr.scaled_entropy(0, j) = head.kind == HeadKind::bmpc ? scaled_entropy(lp, action_dim)
                                                             : scaled_entropy(lp + correction, lp, action_dim);
     }
-    if (update_scale) tr.scale_step = p.scale.update(tr.kl.data(), static_cast<std::size_t>(b));
+    if (update_scale) update_scale_from(p.scale, tr.kl.data(), b, tr.scale_step);
     const S scale = p.scale.value();
     const S entropy_coef = static_cast<S>(config_.entropy_coef);
     tr.policy_per_step.assign(static_cast<std::size_t>(h), S(0));
@@ -724,7 +743,7 @@ class Learner {
       model_.two_hot().decode_batch(logits, q_members_.row(m));
     }
     tr.q = S(0.5) * (q_members_.row(0) + q_members_.row(1));
-    if (update_scale) tr.scale_step = p.scale.update(tr.q.data(), static_cast<std::size_t>(b));
+    if (update_scale) update_scale_from(p.scale, tr.q.data(), b, tr.scale_step);
     const S scale = p.scale.value();
     const S entropy_coef = static_cast<S>(config_.entropy_coef);
     tr.policy_per_step.assign(static_cast<std::size_t>(steps), S(0));
@@ -850,6 +869,37 @@ class Learner {
   }
 
  private:
+  // The mean over the ranks of a gradient arena, or of a few scalars (nothing for one
+  // process: the single-process update is unchanged to the bit).
+  void average(nn::Arena<S>& arena) {
+    comm_->allreduce_mean(std::span<S>(arena.data(), static_cast<std::size_t>(arena.size())));
+  }
+  void average(std::initializer_list<S*> scalars) {
+    if (comm_->size() == 1) return;
+    std::array<S, 8> packed{};
+    BMPC_ASSERT(scalars.size() <= packed.size(), "Learner::average: too many scalars");
+    std::size_t i = 0;
+    for (S* v : scalars) packed[i++] = *v;
+    comm_->allreduce_mean(std::span<S>(packed.data(), scalars.size()));
+    i = 0;
+    for (S* v : scalars) *v = packed[i++];
+  }
+
+  // Moves a running scale from `n` values of this rank's batch and the same of every other
+  // rank (rank 0's first): the percentiles of the global batch, identical on every rank.
+  template <typename Step>
+  void update_scale_from(RunningScale<S>& scale, const S* values, Index n, Step& step) {
+    if (comm_->size() == 1) {
+      step = scale.update(values, static_cast<std::size_t>(n));
+      return;
+    }
+    const std::size_t all = static_cast<std::size_t>(n) * static_cast<std::size_t>(comm_->size());
+    gathered_.assign(all, S(0));
+    std::copy(values, values + n, gathered_.begin() + static_cast<std::ptrdiff_t>(n) * comm_->rank());
+    comm_->allreduce_sum(std::span<S>(gathered_));  // zeros elsewhere: the sum is the concatenation
+    step = scale.update(gathered_.data(), all);
+  }
+
   struct Tapes {
     typename Encoder::Tape encoder;
     std::vector<typename Dynamics::Tape> dynamics;
@@ -955,6 +1005,8 @@ class Learner {
   ModelType model_;
   Value value_train_;  // the value net's structure with the training dropout
   Rng rng_;
+  Communicator* comm_ = &single_process();
+  std::vector<S> gathered_;  // every rank's values for a running scale
   nn::Arena<S> grads_, termination_grads_, target_value_;
   nn::AdamState<S> encoder_adam_, rest_adam_, termination_adam_;
   std::array<PolicyState, num_policies> policies_;
