@@ -108,6 +108,9 @@ endif()
 
 add_executable(bmpc-train programs/train_main.cpp)
 target_link_libraries(bmpc-train PRIVATE bmpc_dmc_agents bmpc_example_cli)
+if(TARGET bmpc_mpi)
+  target_link_libraries(bmpc-train PRIVATE bmpc_mpi)  # --mpi (docs/distributed.md)
+endif()
 add_executable(bmpc-eval programs/eval_main.cpp)
 target_link_libraries(bmpc-eval PRIVATE bmpc_dmc_agents bmpc_example_cli)
 
@@ -176,6 +179,16 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     "export BMPC_SWEEP_TRAIN=$<TARGET_FILE:bmpc-train> && rm -rf ${run_dir}_sweep && for i in 1 2; do bash ${PROJECT_SOURCE_DIR}/scripts/sweep.sh --task pendulum-swingup --seeds 1-2 --parallel 2 --steps 500 --out ${run_dir}_sweep -- --seed-steps 500 --eval-episodes 1 --eval-every 500 ${light_text} || exit 1; done && test -f ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2/checkpoint.bin && grep -q 'this run of 500 steps is complete' ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1.log && grep -q 'this run of 500 steps is complete' ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2.log && echo PASS")
   set_tests_properties("sweep.sh: two seeds side by side, resumable" PROPERTIES PASS_REGULAR_EXPRESSION "PASS"
     FIXTURES_SETUP dmc_sweep)
+  if(TARGET bmpc_mpi)
+    # One agent on 2 processes, twice, and stopped and resumed: identical files; the
+    # ranks' weights are checked equal at the start, at every resume and every 200 updates.
+    add_test(NAME "bmpc-train --mpi: 2 processes, deterministic, resumable, the same weights on both"
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/mpi_runs.sh "${MPIEXEC_EXECUTABLE}" $<TARGET_FILE:bmpc-train>
+        $<TARGET_FILE:bmpc-eval> ${run_dir}_mpi ${light} --weight_check_every 200)
+    set_tests_properties("bmpc-train --mpi: 2 processes, deterministic, resumable, the same weights on both" PROPERTIES
+      PASS_REGULAR_EXPRESSION "PASS" PROCESSORS 2 LABELS "mujoco;mpi"
+      ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_rmaps_base_oversubscribe=1")
+  endif()
   add_test(NAME "bmpc-train: --version" COMMAND bmpc-train --version)
   set_tests_properties("bmpc-train: --version" PROPERTIES PASS_REGULAR_EXPRESSION "^bmpc ${PROJECT_VERSION}")
   # The later --task wins (scripts pass defaults that callers override).

@@ -5,9 +5,12 @@
 
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <thread>
 
 #include "bmpc/agent.hpp"
 #include "bmpc/env/point_mass.hpp"
+#include "distributed/in_process_group.hpp"
 #include "support/light_agent.hpp"
 
 using namespace bmpc;
@@ -294,4 +297,38 @@ TEST_CASE("a non-finite observation or reward from the environment names the ste
     CHECK_THAT(e.what(), Catch::Matchers::Contains(bad_reward ? "non-finite reward at step 29"
                                                               : "non-finite observation at step 29"));
   }
+}
+
+TEST_CASE("agents on two ranks start from rank 0's weights and notice weights that differ", "[agent][distributed]") {
+  test::InProcessGroup group(2);
+  AgentConfig second = light_config();
+  second.seed = 2;  // each rank its own seeds
+  TestAgent a(light_config(), 600), b(second, 600);
+  REQUIRE(a.model().model_params() != b.model().model_params());
+  std::thread other([&] { b.set_communicator(group.rank(1)); });
+  a.set_communicator(group.rank(0));
+  other.join();
+  CHECK(a.model().model_params() == b.model().model_params());
+  CHECK(a.model().policy_params() == b.model().policy_params());
+  CHECK(a.learner().target_value_params() == b.learner().target_value_params());
+  // Another seed still: the ranks' own streams stay their own.
+  CHECK(a.rng()() != b.rng()());
+
+  b.model().model_params()[3] += 1e-3f;
+  std::string seen_a, seen_b;
+  std::thread check([&] {
+    try {
+      b.check_same_weights();
+    } catch (const Error& e) {
+      seen_b = e.what();
+    }
+  });
+  try {
+    a.check_same_weights();
+  } catch (const Error& e) {
+    seen_a = e.what();
+  }
+  check.join();
+  CHECK_THAT(seen_a, Catch::Contains("the weights of rank 0 differ from the other ranks'"));
+  CHECK_THAT(seen_b, Catch::Contains("the weights of rank 1 differ"));
 }

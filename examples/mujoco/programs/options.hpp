@@ -4,6 +4,7 @@
 
 #include <bmpc/agent/config.hpp>
 #include <bmpc/agent/trainer_config.hpp>
+#include <bmpc/distributed/communicator.hpp>
 #include <bmpc/model/dims.hpp>
 #include <bmpc/model/recipe.hpp>
 
@@ -45,6 +46,7 @@ struct TrainOptions {
   std::filesystem::path resume;
   std::filesystem::path config;  // a config.toml to replay (--config)
   VideoOptions video;            // --video-every and the camera's settings
+  bmpc::Communicator* comm = nullptr;  // --mpi: the ranks training together; null: one process
   // Settings given as --<key> <value>: config.toml's key ("agent.planner.num_samples")
   // and the value as TOML text, in the order given.
   std::vector<std::pair<std::string, std::string>> settings;

@@ -27,32 +27,50 @@ int train(const TrainOptions& o) {
   using Env = dmc::DmcEnv<Obs, Act>;
   Env train_env = dmc::make_dmc_env<Obs, Act>(o.task);
   Env eval_env = dmc::make_dmc_env<Obs, Act>(o.task);
+  // Across processes (docs/distributed.md) rank r > 0 has its own seeds and its own
+  // folder <out>/rank<r>; rank 0 is the single-process run, and the only one that prints.
+  bmpc::Communicator& comm = o.comm != nullptr ? *o.comm : bmpc::single_process();
+  const int rank = comm.rank();
+  const std::string rank_folder = "rank" + std::to_string(rank);
   bmpc::AgentConfig config = o.agent;
   config.model.episodic = config.model.episodic || dmc::task_info(o.task).terminates;
   config.episode_length = dmc::kAgentStepsPerEpisode;  // the task's time limit
+  config.seed += 7919ull * static_cast<std::uint64_t>(rank);
   bmpc::ThreadPool pool(o.threads);
   auto agent = std::make_unique<bmpc::Agent<D>>(config, o.trainer.total_steps, pool);
+  if (comm.size() > 1) agent->set_communicator(comm);  // rank 0's weights everywhere
 
   bmpc::TrainerConfig run = o.trainer;
-  run.output_dir = o.out;
+  run.output_dir = rank == 0 ? o.out : o.out / rank_folder;
+  run.env_seed += 1'000'000ull * static_cast<std::uint64_t>(rank);
+  run.export_policy = run.export_policy && rank == 0;
   run.stop_at = o.stop_at;
   run.stop_requested = &stop_requested;
+  run.progress = rank == 0 ? stdout : nullptr;
   run.progress_is_terminal = isatty(fileno(stdout)) != 0;
   run.progress_interval = 15.0;
   run.timing_columns = !o.no_timing;
   bmpc::Trainer trainer(*agent, train_env, eval_env, run);
-  if (!o.resume.empty()) trainer.resume(o.resume);
+  if (!o.resume.empty()) {
+    trainer.resume(rank == 0 ? o.resume : o.resume.parent_path() / rank_folder / o.resume.filename());
+  }
   std::unique_ptr<VideoObserver> video;
-  if (o.video.every > 0) {
+  if (o.video.every > 0 && rank == 0) {
     video = std::make_unique<VideoObserver>(o.video, eval_env.inner().task().physics(),
                                             dmc::task_info(o.task).sub_steps, dmc::kActionRepeat,
                                             dmc::kAgentStepsPerEpisode, o.out / "videos");
     trainer.add_observer(*video);
   }
 
+  // What a run prints, rank 0 prints; the other ranks' errors still reach stderr.
+  if (rank != 0 && std::freopen("/dev/null", "w", stdout) == nullptr) throw bmpc::Error("cannot quiet rank " + std::to_string(rank));
   std::printf("%s on %s (obs %d, action %d, preset %s: latent %d, mlp %d, enc %d%s), %ld steps, seed %ld, %d threads\n",
               o.recipe.c_str(), o.task.c_str(), Obs, Act, o.preset.c_str(), D.latent, D.mlp, D.enc,
               config.model.episodic ? ", episodic" : "", o.steps, o.seed, o.threads);
+  if (comm.size() > 1) {
+    std::printf("%d processes: batch %d per process, %d in all; rank r > 0 writes into %s/rank<r>\n", comm.size(),
+                config.batch_size, config.batch_size * comm.size(), o.out.c_str());
+  }
   std::fflush(stdout);
   if (trainer.state().step >= o.steps) {
     std::printf("the checkpoint is at step %lld: this run of %ld steps is complete (raise --steps to continue)\n",

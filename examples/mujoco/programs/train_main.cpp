@@ -3,6 +3,12 @@
 
 #include <cstdio>
 #include <exception>
+#include <memory>
+#include <optional>
+
+#ifdef BMPC_HAVE_MPI
+#include <bmpc/distributed/mpi.hpp>
+#endif
 
 #include "dmc/task.hpp"
 #include "programs/cli.hpp"
@@ -12,7 +18,37 @@ int main(int argc, char** argv) {
   bool list = false;
   CLI::App app{"Trains a BMPC agent on a MuJoCo DeepMind Control task (500 agent steps per episode)."};
   programs::add_train_options(app, o, list);
+  bool mpi = false;
+  app.add_flag("--mpi", mpi,
+               "train one agent across the processes of mpirun or srun (docs/distributed.md); each needs --threads "
+               "cores");
   if (const int code = programs::parse_command_line(app, argc, argv); code >= 0) return code;
+#ifdef BMPC_HAVE_MPI
+  std::optional<bmpc::MpiSession> session;
+  std::unique_ptr<bmpc::MpiCommunicator> comm;
+  if (mpi) {
+    try {
+      session.emplace(argc, argv);
+      comm = std::make_unique<bmpc::MpiCommunicator>();
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "error: %s\n", e.what());
+      return programs::kExitError;
+    }
+    o.comm = comm.get();
+  }
+  // An error on one rank ends every rank: the others would wait for it forever.
+  auto fail = [&](int code) {
+    if (comm && comm->size() > 1) MPI_Abort(MPI_COMM_WORLD, code);
+    return code;
+  };
+#else
+  if (mpi) {
+    std::fprintf(stderr, "error: this bmpc-train was built without MPI (Debian: apt-get install libopenmpi-dev, then "
+                         "configure again)\n");
+    return programs::kExitUsage;
+  }
+  auto fail = [](int code) { return code; };
+#endif
 
   try {
     if (list) {
@@ -46,6 +82,6 @@ int main(int argc, char** argv) {
     return instance->train(o);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
-    return programs::kExitError;
+    return fail(programs::kExitError);
   }
 }

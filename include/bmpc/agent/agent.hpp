@@ -12,10 +12,15 @@
 #include <limits>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
+#include <string_view>
+#include <type_traits>
+#include <utility>
 
 #include "bmpc/agent/config.hpp"
 #include "bmpc/buffer/replay_buffer.hpp"
+#include "bmpc/distributed/communicator.hpp"
 #include "bmpc/env/environment.hpp"
 #include "bmpc/error.hpp"
 #include "bmpc/io/checkpoint.hpp"
@@ -29,6 +34,30 @@
 #include "bmpc/planning/thread_pool.hpp"
 
 namespace bmpc {
+
+namespace detail {
+// State visitors of training across processes: rank 0's trainable tensors to every rank,
+// and a hash (FNV-1a) of the trainable bytes.
+struct BroadcastTrainable {
+  Communicator& comm;
+  template <typename T>
+  void tensor(std::string_view, std::span<T> values, Check, Kind kind) {
+    if constexpr (!std::is_const_v<T>) {
+      if (kind == Kind::trainable) comm.broadcast(std::as_writable_bytes(values), 0);
+    }
+  }
+  void generator(std::string_view, Rng&) noexcept {}
+};
+struct HashTrainable {
+  std::uint64_t h = 1469598103934665603ull;
+  template <typename T>
+  void tensor(std::string_view, std::span<T> values, Check, Kind kind) noexcept {
+    if (kind != Kind::trainable) return;
+    for (const std::byte b : std::as_bytes(values)) h = (h ^ static_cast<std::uint64_t>(b)) * 1099511628211ull;
+  }
+  void generator(std::string_view, const Rng&) noexcept {}
+};
+}  // namespace detail
 
 /// \brief How act() chooses an action.
 struct ActOptions {
@@ -184,7 +213,40 @@ class Agent {
       ++counters_[3];
       restore_if_corrupt();
     }
+    if (config_.weight_check_every > 0 && counters_[1] % config_.weight_check_every == 0) check_same_weights();
     return info;
+  }
+
+  /// \brief Trains together with the other ranks of `comm` (not owned; docs/distributed.md),
+  /// a collective call: the trainable state (weights, target, optimiser moments, scales)
+  /// becomes rank 0's on every rank, and every update is averaged over the ranks. Each
+  /// rank keeps its own buffer, planner and generators: give the ranks different seeds.
+  void set_communicator(Communicator& comm) {
+    learner_.set_communicator(comm);
+    learner_.model().visit_state(detail::BroadcastTrainable{comm});
+    learner_.visit_state(detail::BroadcastTrainable{comm});
+    keep_good_state();
+    check_same_weights();
+  }
+
+  /// \brief Throws Error unless every rank of the communicator holds the same trainable
+  /// state (a collective call; update() makes it every weight_check_every updates).
+  void check_same_weights() {
+    Communicator& comm = learner_.communicator();
+    if (comm.size() == 1) return;
+    detail::HashTrainable hash;
+    std::as_const(learner_.model()).visit_state(hash);
+    std::as_const(learner_).visit_state(hash);
+    // Each 32-bit half is exact in a double: the sum over the ranks is N times this
+    // rank's halves exactly when every rank has them.
+    const double mine[2] = {static_cast<double>(hash.h >> 32), static_cast<double>(hash.h & 0xffffffffull)};
+    double sum[2] = {mine[0], mine[1]};
+    comm.allreduce_sum(std::span<double>(sum, 2));
+    const double n = comm.size();
+    if (sum[0] != n * mine[0] || sum[1] != n * mine[1]) {
+      throw Error("Agent: the weights of rank " + std::to_string(comm.rank()) + " differ from the other ranks' after update " +
+                  std::to_string(total_updates()) + " (the ranks must run the same binary on the same kind of CPU)");
+    }
   }
 
   /// The last sampled batch.

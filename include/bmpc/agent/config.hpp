@@ -42,6 +42,9 @@ struct AgentConfig {
   long seed_steps = -1;           ///< -1: max(1000, 5 · episode_length)
   long buffer_capacity = -1;      ///< records; -1: min(1e6, total steps) plus reset records
   std::uint64_t seed = 1;         ///< learner generator seed; planner seed + 1, agent seed + 2
+  /// Training across processes (docs/distributed.md): updates between the checks that
+  /// every rank holds the same weights; 0: never.
+  long weight_check_every = 1000;
 
   /// Calls v.field(name, member, help) for every setting, nested ones as "model.…",
   /// "learner.…" and "planner.…".
@@ -59,6 +62,8 @@ struct AgentConfig {
     v.field("seed_steps", seed_steps, "random-action steps before the first update; -1: max(1000, 5 x episode length)");
     v.field("buffer_capacity", buffer_capacity, "replay buffer records; -1: the run's steps (at most 1e6) plus resets");
     v.field("seed", seed, "seed of the learner (planner: seed + 1, agent: seed + 2)");
+    v.field("weight_check_every", weight_check_every,
+            "updates between the checks that every rank holds the same weights (several processes; 0: never)");
   }
 
   /// Fills the derived defaults for a run of `total_steps` (γ from the episode length
@@ -85,6 +90,7 @@ struct AgentConfig {
     learner.validate();
     planner.validate();
     if (batch_size < 1) fail("batch_size must be at least 1");
+    if (weight_check_every < 0) fail("weight_check_every must be >= 0");
     if (reanalyze_interval < 1) fail("reanalyze_interval must be at least 1");
     if (reanalyze_batch_size < 0 || reanalyze_batch_size > batch_size) {
       fail("reanalyze_batch_size must be in [0, batch_size]");

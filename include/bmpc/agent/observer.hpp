@@ -24,6 +24,7 @@ struct RunState {
   std::int64_t dropped_episodes = 0;  ///< episodes dropped for a non-finite observation or reward
   std::int64_t dropped_in_a_row = 0;  ///< of those, the latest ones in a row
   std::int64_t metrics_bytes = 0;     ///< size of metrics.csv when the checkpoint was written
+  std::int64_t ranks = 1;             ///< processes training together (docs/distributed.md)
 
   /// The trainer's state entries (docs/design.md, "State").
   template <typename V>
@@ -46,6 +47,7 @@ struct RunState {
     v.tensor("trainer.dropped_episodes", state::one(s.dropped_episodes), Check::count, Kind::bookkeeping);
     v.tensor("trainer.dropped_in_a_row", state::one(s.dropped_in_a_row), Check::count, Kind::bookkeeping);
     v.tensor("trainer.metrics_bytes", state::one(s.metrics_bytes), Check::count, Kind::bookkeeping);
+    v.tensor("trainer.ranks", state::one(s.ranks), Check::count, Kind::bookkeeping);
   }
 };
 

@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <limits>
 #include <optional>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -132,9 +133,18 @@ class Trainer {
   /// Continues from a checkpoint written by an earlier run: the agent's sections and
   /// this trainer's position are validated first, then applied (a file that fails
   /// validation changes nothing and throws CheckpointError).
+  ///
+  /// Across processes each rank resumes from its own checkpoint of the same run, written
+  /// with as many ranks; another count is refused.
   void resume(const std::filesystem::path& checkpoint) {
-    state_ = load_training_checkpoint(agent_, checkpoint);
+    const RunState at = load_training_checkpoint(agent_, checkpoint);
+    if (at.ranks != comm().size()) {
+      throw CheckpointError(checkpoint.string() + ": it was written by a run of " + std::to_string(at.ranks) +
+                            " process(es); resume it with as many, not " + std::to_string(comm().size()));
+    }
+    state_ = at;
     last_checkpoint_ = state_.step;
+    agent_.check_same_weights();
   }
 
   /// Writes the checkpoint (the agent's sections, this trainer's settings and position,
@@ -146,6 +156,7 @@ class Trainer {
     }
     make_output_dir();
     if (metrics_.is_open()) state_.metrics_bytes = metrics_.bytes();
+    state_.ranks = comm().size();
     save_training_checkpoint(agent_, config_, state_, checkpoint_path());
     if (config_.export_policy) export_policy(agent_.model(), agent_.config(), policy_path());
     last_checkpoint_ = state_.step;
@@ -189,9 +200,16 @@ class Trainer {
   /// Mean return of eval_episodes evaluation episodes (no exploration, not stored).
   /// Episodes with a non-finite observation or reward are dropped (counted) and not
   /// averaged. Observers see every step (TrainerObserver::on_eval_step).
+  ///
+  /// Across processes the ranks split the episodes (rank r runs episodes r, r + N, …)
+  /// and every rank gets every return, so that all of them report the same result.
   EvalResult evaluate(ActingPolicy policy) {
     std::vector<double> returns;
+    const int ranks = comm().size();
+    // Across processes: each episode's return and whether it counted, by episode.
+    std::vector<double> shared(ranks > 1 ? 2 * static_cast<std::size_t>(config_.eval_episodes) : 0, 0.0);
     for (int e = 0; e < config_.eval_episodes; ++e) {
+      if (e % ranks != comm().rank()) continue;
       const std::uint64_t seed = 1'000'000'007ull + static_cast<std::uint64_t>(state_.evaluations) * 1000 + e;
       auto obs = eval_env_.reset(seed);
       const char* bad = obs.allFinite() ? nullptr : "observation (at reset)";
@@ -223,6 +241,17 @@ class Trainer {
       }
       state_.dropped_in_a_row = 0;
       returns.push_back(total);
+      if (ranks > 1) {
+        shared[2 * static_cast<std::size_t>(e)] = total;
+        shared[2 * static_cast<std::size_t>(e) + 1] = 1.0;
+      }
+    }
+    if (ranks > 1) {
+      comm().allreduce_sum(std::span<double>(shared));
+      returns.clear();
+      for (std::size_t e = 0; e < shared.size(); e += 2) {
+        if (shared[e + 1] != 0.0) returns.push_back(shared[e]);
+      }
     }
     return summarize(returns);
   }
@@ -231,18 +260,21 @@ class Trainer {
   using Clock = std::chrono::steady_clock;
 
   // Whether the run stops at this episode end (stop_at reached, a stop requested, or an
-  // observer asks).
+  // observer asks). Across processes the ranks agree: one rank's request stops all.
   bool stopping() {
-    if ((config_.stop_at >= 0 && state_.step >= config_.stop_at) ||
-        (config_.stop_requested != nullptr && config_.stop_requested->load())) {
-      return true;
-    }
+    bool stop = (config_.stop_at >= 0 && state_.step >= config_.stop_at) ||
+                (config_.stop_requested != nullptr && config_.stop_requested->load());
     const RunInfo now = info();
-    for (TrainerObserver* o : observers_) {
-      if (o->should_stop(now)) return true;
+    for (TrainerObserver* o : observers_) stop = o->should_stop(now) || stop;
+    if (comm().size() > 1) {
+      double any = stop ? 1.0 : 0.0;
+      comm().allreduce_sum(std::span<double>(&any, 1));
+      stop = any > 0.0;
     }
-    return false;
+    return stop;
   }
+
+  Communicator& comm() const noexcept { return agent_.learner().communicator(); }
 
   // What every report carries.
   RunInfo info() const {
@@ -296,6 +328,10 @@ class Trainer {
   // Counts an episode dropped for a non-finite `what` at `step` (training episodes,
   // with their `stats`, are reported to the observers); too many in a row stop the run.
   void drop_episode(const char* what, long step, bool training, const EpisodeStats* stats) {
+    if (training && comm().size() > 1) {
+      throw NumericError("Trainer: the environment returned a non-finite " + std::string(what) + " at step " +
+                         std::to_string(step) + "; training across processes cannot drop an episode (the ranks update in lockstep)");
+    }
     ++state_.dropped_episodes;
     ++state_.dropped_in_a_row;
     if (training) {
@@ -362,7 +398,15 @@ class Trainer {
       obs = res.observation;
       first = false;
       notify([&](TrainerObserver& o) { o.on_step(info()); });
-      if (res.terminated || res.truncated || steps >= agent_.config().episode_length) break;
+      if (res.terminated || res.truncated || steps >= agent_.config().episode_length) {
+        // Ranks update in lockstep, one update per step: their episodes must be equally long.
+        if (comm().size() > 1 && steps != agent_.config().episode_length) {
+          throw Error("Trainer: an episode ended after " + std::to_string(steps) + " of " +
+                      std::to_string(agent_.config().episode_length) +
+                      " steps; training across processes needs episodes that last episode_length steps");
+        }
+        break;
+      }
     }
     agent_.add_episode(episode_);
     state_.dropped_in_a_row = 0;
