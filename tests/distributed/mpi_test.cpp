@@ -74,17 +74,7 @@ void check_learners(Communicator& comm) {
   const int h = 3;
   const Index share = 3, size = share * comm.size();
   Rng rng(11);  // the same whole batch and noise on every rank
-  TrainingBatch<kTiny, double> batch;
-  batch.resize(h, size);
-  test::fill_normal(batch.obs, rng);
-  test::fill_normal(batch.action, rng, 0.5);
-  test::fill_normal(batch.reward, rng, 2.0);
-  batch.terminated.setZero();
-  test::fill_normal(batch.expert_mean, rng, 0.4);
-  for (Index i = 0; i < batch.expert_std.size(); ++i) batch.expert_std.data()[i] = 0.2 + rng.uniform();
-  nn::Batch<double, 2> td(2, h * size), pi(2, h * size);
-  test::fill_normal(td, rng);
-  test::fill_normal(pi, rng);
+  const auto [batch, td, pi] = test::random_update<kTiny>(h, size, rng);
   const Index first = share * comm.rank();
   const auto mine = test::sequences(batch, first, share);
   const auto td_mine = test::columns(td, h, size, first, share), pi_mine = test::columns(pi, h, size, first, share);

@@ -28,17 +28,7 @@ TEST_CASE("two ranks with half a batch each take the whole batch's update", "[di
   const int h = 3;
   const Index size = 8;
   Rng rng(11);
-  TrainingBatch<kTiny, double> batch;
-  batch.resize(h, size);
-  test::fill_normal(batch.obs, rng);
-  test::fill_normal(batch.action, rng, 0.5);
-  test::fill_normal(batch.reward, rng, 2.0);
-  batch.terminated.setZero();
-  test::fill_normal(batch.expert_mean, rng, 0.4);
-  for (Index i = 0; i < batch.expert_std.size(); ++i) batch.expert_std.data()[i] = 0.2 + rng.uniform();
-  nn::Batch<double, 2> td(2, h * size), pi(2, h * size);
-  test::fill_normal(td, rng);
-  test::fill_normal(pi, rng);
+  const auto [batch, td, pi] = test::random_update<kTiny>(h, size, rng);
 
   Tiny whole(model_config, config, 5), rank0(model_config, config, 5), rank1(model_config, config, 5);
   test::InProcessGroup group(2);
