@@ -212,9 +212,11 @@ Renderer::Renderer(const Physics& physics, const RenderOptions& options)
   if (!sized) throw RenderError("cannot copy the model of " + model + " for rendering");
   sized->vis.global.offwidth = width_;
   sized->vis.global.offheight = height_;
-  // MuJoCo's default 4096² shadow map is for large windows: at these sizes 2048² looks
-  // the same and renders faster in software.
-  sized->vis.quality.shadowsize = std::min(sized->vis.quality.shadowsize, 2048);
+  // MuJoCo's default 4096² shadow map is for large windows: four texels per pixel
+  // (1920² at 480², at most 2048²) looks the same and renders faster in software, and
+  // small frames (thumbnails, tests) pay for no more shadow than they show.
+  sized->vis.quality.shadowsize =
+      std::clamp(4 * std::max(width_, height_), 256, std::max(256, std::min(sized->vis.quality.shadowsize, 2048)));
   mjv_defaultScene(&scene_);
   mjv_makeScene(m, &scene_, 2000);
   mjr_defaultContext(&context_);
