@@ -142,6 +142,14 @@ class Trainer {
       throw CheckpointError(checkpoint.string() + ": it was written by a run of " + std::to_string(at.ranks) +
                             " process(es); resume it with as many, not " + std::to_string(comm().size()));
     }
+    if (comm().size() > 1) {  // the ranks' files must be of one moment of the run
+      double sum = static_cast<double>(at.step);
+      comm().allreduce_sum(std::span<double>(&sum, 1));
+      if (sum != static_cast<double>(comm().size()) * static_cast<double>(at.step)) {
+        throw CheckpointError(checkpoint.string() + ": the ranks' checkpoints are of different steps (this one: " +
+                              std::to_string(at.step) + "); the run was interrupted between the ranks' saves");
+      }
+    }
     state_ = at;
     last_checkpoint_ = state_.step;
     agent_.check_same_weights();
