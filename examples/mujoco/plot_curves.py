@@ -72,11 +72,9 @@ def mean_ci(values):
     return mean, mean - half, mean + half
 
 
-RUN_EXTRA = {}  # label -> per-run extras: evaluation stds, wall time, last step
-
-
 def read_run(path):
-    """Returns (label, task, steps, mpc, policy, recipe) of one run folder or metrics.csv."""
+    """Returns (label, task, steps, mpc, policy, recipe, extra) of one run folder or metrics.csv;
+    extra holds the evaluation stds, the wall time and the last step."""
     csv_path = os.path.join(path, "metrics.csv") if os.path.isdir(path) else path
     folder = os.path.dirname(os.path.abspath(csv_path))
     # A run folder's name, or a copied CSV's stem (docs/results/<task>-<preset>-s<seed>.csv).
@@ -115,8 +113,7 @@ def read_run(path):
         sys.exit(f"error: {csv_path} has no evaluation rows")
     if task is None:  # no configuration: a task name at the start of the label
         task = max((t for t in PUBLISHED if label.startswith(t)), key=len, default=None)
-    RUN_EXTRA[label] = extra
-    return label, task, steps, mpc, policy, recipe
+    return label, task, steps, mpc, policy, recipe, extra
 
 
 def main():
@@ -145,7 +142,7 @@ def main():
     for i, ((group_task, recipe, *_), members) in enumerate(groups.items()):
         c = colours[i % len(colours)]
         if len(members) == 1:
-            label, _, steps, mpc, policy, _ = members[0]
+            label, _, steps, mpc, policy, _, _ = members[0]
             ax.plot(steps, mpc, "-o", color=c, markersize=3, label=f"{label}: MPC policy")
             ax.plot(steps, policy, "--s", color=c, markersize=3, label=f"{label}: network policy")
             curves = {"MPC": [[v] for v in mpc], "network": [[v] for v in policy]}
@@ -197,7 +194,7 @@ def plot_gap(runs, out):
     fig, ax = plt.subplots(figsize=(7, 4))
     colours = {"bmpc": "tab:blue", "tdmpc2": "tab:red"}
     seen = set()
-    for label, task, steps, mpc, policy, recipe in runs:
+    for label, task, steps, mpc, policy, recipe, _ in runs:
         c = colours.get(recipe, "tab:gray")
         name = f"{recipe}" if recipe not in seen else None
         seen.add(recipe)
@@ -227,15 +224,14 @@ def write_markdown(groups, out):
         for column, std_key in ((3, "mpc_std"), (4, "policy_std")):
             finals = [m[column][m[2].index(step)] for m in members]
             if len(members) == 1:
-                std = RUN_EXTRA[members[0][0]][std_key][members[0][2].index(step)]
+                std = members[0][6][std_key][members[0][2].index(step)]
                 cells.append(f"{finals[0]:.1f} ± {std:.1f}")
             else:
                 mean, lo, hi = mean_ci(finals)
                 cells.append(f"{mean:.1f} [{lo:.1f}, {hi:.1f}]")
         best = max(max(m[3]) for m in members)
-        timing = ", ".join(f"{hours(RUN_EXTRA[m[0]]['wall_s'])} at "
-                           f"{RUN_EXTRA[m[0]]['last_step'] / RUN_EXTRA[m[0]]['wall_s']:.1f}"
-                           if RUN_EXTRA[m[0]]["wall_s"] > 0 else "?" for m in members)
+        timing = ", ".join(f"{hours(m[6]['wall_s'])} at {m[6]['last_step'] / m[6]['wall_s']:.1f}"
+                           if m[6]["wall_s"] > 0 else "?" for m in members)
         published = PUBLISHED.get(task, {})
         lines.append(f"| {task} | {recipe} | {len(members)} | {step} | {cells[0]} | {cells[1]} | {best:.1f} | {timing} | "
                      f"{published.get('BMPC', ('–',))[0]} | {published.get('TD-MPC2', ('–',))[0]} |")

@@ -6,9 +6,11 @@
 #include <cstdio>
 #include <cstring>
 #include <exception>
+#include <string_view>
 #include <vector>
 
 #include "bmpc/distributed/mpi.hpp"
+#include "bmpc/io/checkpoint.hpp"
 #include "bmpc/model.hpp"
 #include "distributed/batch_slices.hpp"
 #include "support/finite_difference.hpp"
@@ -27,9 +29,7 @@ void require(bool ok, const char* what, int rank) {
 // Every rank holds the same bytes: their 64-bit FNV-1a hashes, gathered on rank 0, agree.
 template <typename T>
 bool same_everywhere(Communicator& comm, const T* data, std::size_t n) {
-  std::uint64_t h = 1469598103934665603ull;
-  const auto* bytes = reinterpret_cast<const unsigned char*>(data);
-  for (std::size_t i = 0; i < n * sizeof(T); ++i) h = (h ^ bytes[i]) * 1099511628211ull;
+  const std::uint64_t h = io::fnv1a(std::string_view(reinterpret_cast<const char*>(data), n * sizeof(T)));
   // Two exact halves of the hash as doubles.
   const double mine[2] = {static_cast<double>(h >> 32), static_cast<double>(h & 0xffffffffull)};
   std::vector<double> all(2 * static_cast<std::size_t>(comm.size()));

@@ -12,6 +12,13 @@ namespace programs {
 
 #ifdef BMPC_HAVE_RENDER
 
+namespace {
+// A filmstrip frame: halved from 320 pixels up.
+dmc::render::Image thumbnail(const dmc::render::Image& frame) {
+  return dmc::render::downscale(frame, frame.width >= 320 ? 2 : 1);
+}
+}  // namespace
+
 struct EpisodeRecorder::Impl {
   Impl(const VideoOptions& o, const dmc::Physics& physics, int sub_steps, int action_repeat, int episode_steps)
       : options(o),
@@ -29,7 +36,7 @@ struct EpisodeRecorder::Impl {
   std::filesystem::path strip_path;
   std::vector<dmc::render::Image> strip;
   int next_strip = 0;  // index of the next filmstrip frame
-  dmc::render::Image last;
+  const dmc::render::Image* last = nullptr;  // the renderer's latest frame (valid until its next render)
 };
 
 EpisodeRecorder::EpisodeRecorder(const VideoOptions& options, const dmc::Physics& physics, int sub_steps,
@@ -52,6 +59,7 @@ void EpisodeRecorder::begin(const std::filesystem::path& video, const std::files
   r.strip_path = filmstrip;
   r.strip.clear();
   r.next_strip = 0;
+  r.last = nullptr;
 }
 
 void EpisodeRecorder::frame(const dmc::Physics& physics, long step) {
@@ -64,10 +72,10 @@ void EpisodeRecorder::frame(const dmc::Physics& physics, long step) {
   const int n = r.options.filmstrip_frames;
   const long due = (static_cast<long>(r.next_strip) * r.episode_steps + (n - 1) / 2) / (n - 1);
   if (r.next_strip < n && step >= due) {
-    r.strip.push_back(dmc::render::downscale(image, image.width >= 320 ? 2 : 1));
+    r.strip.push_back(thumbnail(image));
     ++r.next_strip;
   }
-  r.last = image;
+  r.last = &image;
 }
 
 std::string EpisodeRecorder::end() {
@@ -78,8 +86,8 @@ std::string EpisodeRecorder::end() {
     r.video.reset();
   }
   if (!r.strip_path.empty()) {
-    if (r.next_strip < r.options.filmstrip_frames && !r.last.rgb.empty()) {
-      r.strip.push_back(dmc::render::downscale(r.last, r.last.width >= 320 ? 2 : 1));  // ended early
+    if (r.next_strip < r.options.filmstrip_frames && r.last != nullptr) {
+      r.strip.push_back(thumbnail(*r.last));  // ended early
     }
     if (r.strip_path.has_parent_path()) std::filesystem::create_directories(r.strip_path.parent_path());
     dmc::render::write_png(dmc::render::filmstrip(r.strip), r.strip_path);

@@ -37,7 +37,7 @@ namespace bmpc {
 
 namespace detail {
 // State visitors of training across processes: rank 0's trainable tensors to every rank,
-// and a hash (FNV-1a) of the trainable bytes.
+// and a hash (the checkpoints' FNV-1a) of the trainable bytes.
 struct BroadcastTrainable {
   Communicator& comm;
   template <typename T>
@@ -49,11 +49,11 @@ struct BroadcastTrainable {
   void generator(std::string_view, Rng&) noexcept {}
 };
 struct HashTrainable {
-  std::uint64_t h = 1469598103934665603ull;
+  std::uint64_t h = io::fnv1a({});
   template <typename T>
   void tensor(std::string_view, std::span<T> values, Check, Kind kind) noexcept {
     if (kind != Kind::trainable) return;
-    for (const std::byte b : std::as_bytes(values)) h = (h ^ static_cast<std::uint64_t>(b)) * 1099511628211ull;
+    h = io::fnv1a(std::string_view(reinterpret_cast<const char*>(values.data()), values.size_bytes()), h);
   }
   void generator(std::string_view, const Rng&) noexcept {}
 };

@@ -83,11 +83,12 @@ class MpiCommunicator final : public Communicator {
     if (size_ == 1 || values.empty()) return;
     const std::size_t n = static_cast<std::size_t>(size_);
     const std::size_t slice = (values.size() + n - 1) / n;
-    scratch.assign(3 * n * slice, S(0));
+    scratch.resize(3 * n * slice);  // no allocation once the largest message was seen
     S* send = scratch.data();                // my values, padded to n slices
     S* received = send + n * slice;          // slice `rank` of every rank, in rank order
     S* summed = received + n * slice;        // every rank's summed slice
     std::copy(values.begin(), values.end(), send);
+    std::fill(send + values.size(), send + n * slice, S(0));
     MpiSession::check(MPI_Alltoall(send, count(slice), type, received, count(slice), type, comm_), "MPI_Alltoall");
     S* mine = send;  // reuse: the sum of my slice
     for (std::size_t i = 0; i < slice; ++i) {

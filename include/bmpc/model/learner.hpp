@@ -318,21 +318,21 @@ class Learner {
         loss = q_policy_forward(trace_.zs, fixed != nullptr ? *fixed : draw_noise(n + b), b, true, noise.pair_pi, k);
         q_policy_backward(b, k);
       }
+      const PolicyTrace& tr = policy_trace(k);
+      S policy_std = tr.pi_std.mean(), entropy = -tr.log_prob_c.mean(), kl = imitation ? tr.kl.mean() : S(0);
       average(state(k).grads);
-      average({&loss});
+      average({&loss, &policy_std, &entropy, &kl});
       const S pi_norm = nn::global_norm<S>({state(k).grads});
       const bool finite = std::isfinite(loss) && std::isfinite(pi_norm);
       if (finite) apply_policy_step(k);
       else info.policy_skipped = true;
-      const PolicyTrace& tr = policy_trace(k);
       if (k == 0) {
         info.policy_loss = loss;
         info.policy_grad_norm = pi_norm;
         info.policy_updated = finite;
-        info.policy_std = tr.pi_std.mean();
-        info.policy_entropy = -tr.log_prob_c.mean();
-        info.kl = imitation ? tr.kl.mean() : S(0);
-        average({&info.policy_std, &info.policy_entropy, &info.kl});
+        info.policy_std = policy_std;
+        info.policy_entropy = entropy;
+        info.kl = kl;
       } else {
         info.policy_b_loss = loss;
         info.policy_b_updated = finite;
