@@ -71,6 +71,16 @@ RunState load_training_checkpoint(Agent<D>& agent, const std::filesystem::path& 
   return load_training_checkpoint(agent, io::CheckpointReader(path));
 }
 
+/// The trainer's position a training checkpoint records, validated; throws
+/// CheckpointError when it is missing or malformed.
+inline RunState read_run_state(const io::CheckpointReader& in) {
+  in.require_kind(io::FileKind::checkpoint);
+  RunState at;
+  io::check_state(in, at);
+  io::read_state(in, at);
+  return at;
+}
+
 /// The settings a training checkpoint records ("config.trainer"); throws CheckpointError
 /// when they are missing or malformed.
 inline TrainerConfig read_trainer_config(const io::CheckpointReader& in) {
@@ -135,24 +145,26 @@ class Trainer {
   /// validation changes nothing and throws CheckpointError).
   ///
   /// Across processes each rank resumes from its own checkpoint of the same run, written
-  /// with as many ranks; another count is refused.
+  /// with as many ranks; another count is refused. A rank killed while the ranks were
+  /// saving can leave the others one checkpoint ahead, so each rank also keeps its
+  /// previous checkpoint (previous_checkpoint_path) and all resume from the newest step
+  /// that every rank has.
   void resume(const std::filesystem::path& checkpoint) {
-    const RunState at = load_training_checkpoint(agent_, checkpoint);
+    const std::filesystem::path file = comm().size() > 1 ? agreed_checkpoint(checkpoint) : checkpoint;
+    const RunState at = load_training_checkpoint(agent_, file);
     if (at.ranks != comm().size()) {
-      throw CheckpointError(checkpoint.string() + ": it was written by a run of " + std::to_string(at.ranks) +
+      throw CheckpointError(file.string() + ": it was written by a run of " + std::to_string(at.ranks) +
                             " process(es); resume it with as many, not " + std::to_string(comm().size()));
-    }
-    if (comm().size() > 1) {  // the ranks' files must be of one moment of the run
-      double sum = static_cast<double>(at.step);
-      comm().allreduce_sum(std::span<double>(&sum, 1));
-      if (sum != static_cast<double>(comm().size()) * static_cast<double>(at.step)) {
-        throw CheckpointError(checkpoint.string() + ": the ranks' checkpoints are of different steps (this one: " +
-                              std::to_string(at.step) + "); the run was interrupted between the ranks' saves");
-      }
     }
     state_ = at;
     last_checkpoint_ = state_.step;
     agent_.check_same_weights();
+  }
+
+  /// The checkpoint kept from before the latest save across processes:
+  /// `checkpoint.bin` -> `checkpoint.previous.bin`, in the same folder.
+  static std::filesystem::path previous_checkpoint_path(const std::filesystem::path& checkpoint) {
+    return checkpoint.parent_path() / (checkpoint.stem().string() + ".previous" + checkpoint.extension().string());
   }
 
   /// Writes the checkpoint (the agent's sections, this trainer's settings and position,
@@ -165,6 +177,9 @@ class Trainer {
     make_output_dir();
     if (metrics_.is_open()) state_.metrics_bytes = metrics_.bytes();
     state_.ranks = comm().size();
+    if (comm().size() > 1 && std::filesystem::exists(checkpoint_path())) {
+      io::keep_file_as(checkpoint_path(), previous_checkpoint_path(checkpoint_path()), "Trainer");
+    }
     save_training_checkpoint(agent_, config_, state_, checkpoint_path());
     if (config_.export_policy) export_policy(agent_.model(), agent_.config(), policy_path());
     last_checkpoint_ = state_.step;
@@ -265,6 +280,41 @@ class Trainer {
   }
 
  private:
+  // The file of `checkpoint` or of its previous one whose step is the newest that every
+  // rank has; the ranks exchange their two steps (-1 for a missing previous file).
+  std::filesystem::path agreed_checkpoint(const std::filesystem::path& checkpoint) {
+    const std::filesystem::path previous = previous_checkpoint_path(checkpoint);
+    const int ranks = comm().size();
+    std::vector<double> steps(2 * static_cast<std::size_t>(ranks), 0.0);
+    const auto mine = 2 * static_cast<std::size_t>(comm().rank());
+    steps[mine] = static_cast<double>(read_run_state(io::CheckpointReader(checkpoint)).step);
+    steps[mine + 1] = -1.0;
+    if (std::filesystem::exists(previous)) {
+      try {
+        steps[mine + 1] = static_cast<double>(read_run_state(io::CheckpointReader(previous)).step);
+      } catch (const CheckpointError&) {
+        // an unreadable previous file is no candidate; the current one may still be agreed on
+      }
+    }
+    comm().allreduce_sum(std::span<double>(steps));
+    const auto every_rank_has = [&](double step) {
+      for (std::size_t r = 0; r < steps.size(); r += 2) {
+        if (steps[r] != step && steps[r + 1] != step) return false;
+      }
+      return true;
+    };
+    double agreed = -1.0;
+    for (const double step : steps) {
+      if (step > agreed && every_rank_has(step)) agreed = step;
+    }
+    if (agreed < 0.0) {
+      throw CheckpointError(checkpoint.string() + ": the ranks' checkpoints (and the ones kept before them) are of "
+                            "different steps (this one: " + std::to_string(static_cast<long>(steps[mine])) +
+                            "); they are not of one run");
+    }
+    return steps[mine] == agreed ? checkpoint : previous;
+  }
+
   using Clock = std::chrono::steady_clock;
 
   // Whether the run stops at this episode end (stop_at reached, a stop requested, or an

@@ -109,4 +109,27 @@ inline void write_file_atomically(const std::filesystem::path& path, const std::
 #endif
 }
 
+/// \brief Keeps the file at `path` also under the name `kept`, atomically: a hard link
+/// (a copy where the file system has none) to `kept` + ".tmp", renamed onto `kept`. A
+/// later atomic write of `path` replaces only `path`'s name, so `kept` stays the file as
+/// it was. Throws Error starting with `what` when neither link nor copy can be made.
+inline void keep_file_as(const std::filesystem::path& path, const std::filesystem::path& kept,
+                         const std::string& what) {
+  std::filesystem::path tmp = kept;
+  tmp += ".tmp";
+  std::error_code ec;
+  std::filesystem::remove(tmp, ec);
+  std::filesystem::create_hard_link(path, tmp, ec);
+  if (ec) std::filesystem::copy_file(path, tmp, std::filesystem::copy_options::overwrite_existing, ec);
+  if (!ec) std::filesystem::rename(tmp, kept, ec);
+  if (ec) {
+    std::error_code ignored;
+    std::filesystem::remove(tmp, ignored);
+    throw Error(what + ": cannot keep " + path.string() + " as " + kept.string() + ": " + ec.message());
+  }
+#if BMPC_POSIX_FILES
+  detail::sync_folder(kept.parent_path());
+#endif
+}
+
 }  // namespace bmpc::io
