@@ -9,6 +9,11 @@
 // steps/s, GFLOP/s of the network products, and the machine's fp32 peak at the same
 // thread count (peak.hpp), measured in the same run.
 //
+// BM_update_traffic counts what one update sends through the communicator of a run
+// across N processes (docs/distributed.md), for N = 2, 8 and 64: the values reduced and
+// the number of reductions. tools/mpi_projection.py turns them and the step times into
+// the projected speed-up of N ranks.
+//
 //   bmpc_bench_training_step --benchmark_counters_tabular=true
 
 #include <benchmark/benchmark.h>
@@ -26,17 +31,10 @@ using nn::Index;
 using bench::plan_flops;
 using bench::update_flops;
 
+// Four random 500-step episodes with planned-looking records.
 template <Dims D>
-void BM_training_step(benchmark::State& state) {
-  const int threads = static_cast<int>(state.range(0));
-  ThreadPool pool(threads);
-  AgentConfig config;
-  config.episode_length = 500;
-  Agent<D> agent(config, 100'000, pool);
+void add_random_episodes(Agent<D>& agent) {
   const AgentConfig& c = agent.config();
-
-  // Four random 500-step episodes with planned-looking records.
-  Rng rng(7);
   Episode<D.obs, D.action> episode;
   for (int e = 0; e < 4; ++e) {
     episode.begin(Observation<D.obs>::Random());
@@ -47,6 +45,17 @@ void BM_training_step(benchmark::State& state) {
     }
     agent.add_episode(episode);
   }
+}
+
+template <Dims D>
+void BM_training_step(benchmark::State& state) {
+  const int threads = static_cast<int>(state.range(0));
+  ThreadPool pool(threads);
+  AgentConfig config;
+  config.episode_length = 500;
+  Agent<D> agent(config, 100'000, pool);
+  const AgentConfig& c = agent.config();
+  add_random_episodes(agent);
   const Observation<D.obs> obs = Observation<D.obs>::Random();
   for (int i = 0; i < c.reanalyze_interval; ++i) {  // warm-up: first plans and updates
     agent.act(obs, {.first_step = i == 0});
@@ -68,6 +77,57 @@ void BM_training_step(benchmark::State& state) {
   state.counters["threads"] = threads;
 }
 
+// Rank 0 of a group of `size` processes that hold the same values: it moves nothing and
+// counts what it is given (a sum is `size` times the values, a mean the values).
+class CountingGroup final : public Communicator {
+ public:
+  explicit CountingGroup(int size) : size_(size) {}
+  int rank() const noexcept override { return 0; }
+  int size() const noexcept override { return size_; }
+  void allreduce_sum(std::span<float> values) override { sum(values); }
+  void allreduce_sum(std::span<double> values) override { sum(values); }
+  void broadcast(std::span<std::byte>, int) override {}
+  void gather(std::span<const double> mine, std::span<double> all, int) override {
+    for (std::size_t i = 0; i < all.size(); ++i) all[i] = mine[i % mine.size()];
+  }
+  void barrier() override {}
+  void reset() { bytes = 0, calls = 0; }
+  double bytes = 0;  ///< bytes of the values summed
+  double calls = 0;  ///< sum-allreduce calls
+
+ private:
+  template <typename S>
+  void sum(std::span<S> values) {
+    for (S& v : values) v *= static_cast<S>(size_);
+    bytes += static_cast<double>(values.size_bytes());
+    calls += 1;
+  }
+  int size_;
+};
+
+// The values one update reduces across `range(0)` ranks, in bytes, and the number of
+// reductions (the gradients and losses, and the running scale's batch values of every rank).
+template <Dims D>
+void BM_update_traffic(benchmark::State& state) {
+  ThreadPool pool(1);
+  AgentConfig config;
+  config.episode_length = 500;
+  config.reanalyze_interval = 1 << 30;  // updates only: reanalysis moves nothing
+  Agent<D> agent(config, 10'000, pool);
+  add_random_episodes(agent);
+  CountingGroup group(static_cast<int>(state.range(0)));
+  agent.set_communicator(group);
+  agent.update();
+  group.reset();
+  for (auto _ : state) benchmark::DoNotOptimize(agent.update().model.total);
+  const auto updates = static_cast<double>(state.iterations());
+  state.counters["ranks"] = static_cast<double>(state.range(0));
+  state.counters["MB/update"] = group.bytes / updates / 1e6;
+  state.counters["reductions"] = group.calls / updates;
+  using M = typename Agent<D>::Model;
+  state.counters["params"] = static_cast<double>(M::model_param_count + M::num_policies * M::policy_param_count);
+}
+
 // Iterations are a multiple of the reanalysis interval, so each row holds whole cycles.
 #define BMPC_TRAINING_STEP(D, cycles)                                                                 \
   BENCHMARK_TEMPLATE(BM_training_step, D)->Arg(1)->Arg(2)->Iterations(10 * (cycles))->UseRealTime() \
@@ -78,5 +138,13 @@ BMPC_TRAINING_STEP((programs::PresetCpu<5, 1>), 6);
 BMPC_TRAINING_STEP((programs::PresetCpu<24, 6>), 6);
 BMPC_TRAINING_STEP((PresetSmall<24, 6>), 3);
 BMPC_TRAINING_STEP((Preset1M<24, 6>), 2);
+
+#define BMPC_UPDATE_TRAFFIC(D) \
+  BENCHMARK_TEMPLATE(BM_update_traffic, D)->Arg(2)->Arg(8)->Arg(64)->Iterations(2)->Unit(benchmark::kMillisecond)
+BMPC_UPDATE_TRAFFIC((programs::PresetCpu<5, 1>));
+BMPC_UPDATE_TRAFFIC((programs::PresetCpu<24, 6>));
+BMPC_UPDATE_TRAFFIC((PresetSmall<24, 6>));
+BMPC_UPDATE_TRAFFIC((Preset1M<24, 6>));
+BMPC_UPDATE_TRAFFIC((Preset5M<24, 6>));
 
 }  // namespace
