@@ -27,3 +27,11 @@
 #ifndef BMPC_NONBLOCKING
 #define BMPC_NONBLOCKING
 #endif
+
+/// Inlines every call in the marked function's body (GCC and Clang), for per-element
+/// loops whose vector exponential the compiler would otherwise call once per packet.
+#if defined(__GNUC__)
+#define BMPC_FLATTEN __attribute__((flatten))
+#else
+#define BMPC_FLATTEN
+#endif

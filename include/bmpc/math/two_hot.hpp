@@ -7,8 +7,10 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <type_traits>
 
+#include "bmpc/detail/macros.hpp"
 #include "bmpc/error.hpp"
 
 namespace bmpc {
@@ -53,6 +55,8 @@ class TwoHot {
       support_double_(i) = vmin_ + i * bin_size();
       support_float_(i) = static_cast<float>(support_double_(i));
     }
+    padded_double_.template head<Bins>() = support_double_;
+    padded_float_.template head<Bins>() = support_float_;
   }
 
   /// The first support point (symlog space).
@@ -81,12 +85,19 @@ class TwoHot {
 
   /// symexp(Σ softmax(logits) · support) for one column of logits.
   template <typename Col>
-  typename Col::Scalar decode(const Col& logits) const noexcept {
+  BMPC_FLATTEN typename Col::Scalar decode(const Col& logits) const noexcept {
     using S = typename Col::Scalar;
-    const S m = logits.maxCoeff();
-    // Fixed-size arrays: Eigen vectorises the exponential.
-    const Eigen::Array<S, Bins, 1> e = (logits.array() - m).exp();
-    return symexp((e * support_array<S>()).sum() / e.sum());
+    // Padded to whole vector registers (a compile-time size of 101 runs on quarter-width
+    // packets), with the exponential inlined (BMPC_FLATTEN). The pad's logits are the
+    // lowest value (its exponentials round to nothing beside the maximum's 1) and its
+    // support is 0.
+    using Padded = Eigen::Array<S, kPadded, 1>;
+    Padded x;
+    x.template head<Bins>() = logits.array();
+    x.template tail<kPadded - Bins>().setConstant(std::numeric_limits<S>::lowest());
+    const S m = x.maxCoeff();
+    const Padded e = (x - m).exp();
+    return symexp((e * padded_support<S>()).sum() / e.sum());
   }
 
   /// Decodes every column: out(0, j) = decode(logits.col(j)).
@@ -153,10 +164,25 @@ class TwoHot {
   }
 
  private:
+  // Bins rounded up to a multiple of 16: whole packets of AVX-512, AVX and SSE.
+  static constexpr int kPadded = (Bins + 15) / 16 * 16;
+
+  // The support points padded with zeros to kPadded.
+  template <typename S>
+  const Eigen::Array<S, kPadded, 1>& padded_support() const noexcept {
+    if constexpr (std::is_same_v<S, float>) {
+      return padded_float_;
+    } else {
+      return padded_double_;
+    }
+  }
+
   double vmin_;
   double vmax_;
   Eigen::Array<double, Bins, 1> support_double_;
   Eigen::Array<float, Bins, 1> support_float_;
+  Eigen::Array<double, kPadded, 1> padded_double_ = Eigen::Array<double, kPadded, 1>::Zero();
+  Eigen::Array<float, kPadded, 1> padded_float_ = Eigen::Array<float, kPadded, 1>::Zero();
 };
 
 }  // namespace bmpc

@@ -9,6 +9,7 @@
 #include <cstddef>
 #include <type_traits>
 
+#include "bmpc/detail/macros.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/init.hpp"
 #include "bmpc/nn/tensor.hpp"
@@ -25,6 +26,9 @@ struct Identity {
   /// Leaves x unchanged.
   template <typename X>
   static void forward(X&& /*x*/) noexcept {}
+  /// Leaves a column unchanged.
+  template <typename Col>
+  static void forward_column(Col& /*column*/) noexcept {}
   /// Leaves the gradient unchanged.
   template <typename In, typename Out, typename D>
   static void backward(const In& /*in*/, const Out& /*out*/, D&& /*d*/) noexcept {}
@@ -51,6 +55,17 @@ struct Mish {
       const Chunk<S> n = e * (e + S(2));
       a = a * n / (n + S(2));
     });
+  }
+
+  /// One column of compile-time size (a layer's column after its LayerNorm), in place:
+  /// the same arithmetic as forward.
+  template <typename Col>
+  BMPC_FLATTEN static void forward_column(Col& a) noexcept {
+    using S = typename Col::Scalar;
+    using Column = Eigen::Array<S, Col::RowsAtCompileTime, 1>;
+    const Column e = a.min(S(20)).exp();
+    const Column n = e * (e + S(2));
+    a = a * n / (n + S(2));
   }
 
   /// d ← d ⊙ mish'(in), mish'(x) = t + x (1 - t²) σ(x), t = tanh(softplus(x)).
@@ -106,13 +121,14 @@ struct SimNorm {
   template <typename X>
   static void forward(X&& x) noexcept {
     for (Index j = 0; j < x.cols(); ++j) {
-      for (Index g = 0; g < x.rows(); g += Group) {
-        auto seg = x.col(j).template segment<Group>(g).array();
-        const auto m = seg.maxCoeff();
-        seg = (seg - m).exp();
-        seg /= seg.sum();
-      }
+      auto col = x.col(j).array();
+      for (Index g = 0; g < x.rows(); g += Group) softmax(col.template segment<Group>(g));
     }
+  }
+  /// One column of compile-time size, in place.
+  template <typename Col>
+  static void forward_column(Col& a) noexcept {
+    for (Index g = 0; g < Col::RowsAtCompileTime; g += Group) softmax(a.template segment<Group>(g));
   }
 
   /// d ← y ⊙ (d - Σ_group y ⊙ d), the softmax Jacobian-vector product per group.
@@ -126,6 +142,14 @@ struct SimNorm {
         dg = y * (dg - dot);
       }
     }
+  }
+
+ private:
+  template <typename Seg>
+  static void softmax(Seg&& seg) noexcept {
+    const auto m = seg.maxCoeff();
+    seg = (seg - m).exp();
+    seg /= seg.sum();
   }
 };
 

@@ -13,6 +13,13 @@
 
 namespace bmpc::nn {
 
+/// The default step after LayerNorm::normalize's columns: nothing.
+struct NoColumnStep {
+  /// Does nothing.
+  template <typename Col>
+  void operator()(Col& /*column*/, Index /*j*/) const noexcept {}
+};
+
 /// \brief Layer normalisation: y = g ⊙ (x - mean) / sqrt(var + eps) + b per column.
 ///
 /// Parameters in the arena: `ln.weight` (the gain g, Width), then `ln.bias` (Width).
@@ -52,14 +59,16 @@ class LayerNorm {
     }
   }
 
-  /// Normalises `y` in place; with a tape, keeps what backward needs.
-  template <typename S, typename Y>
-  void normalize(const S* params, Y& y, Tape<S>* tape) const noexcept {
-    const Eigen::Map<const DynamicVector<S>> gain(params, Width);
-    const Eigen::Map<const DynamicVector<S>> bias(params + Width, Width);
+  /// Normalises `y` in place; with a tape, keeps what backward needs. `then(column, j)`
+  /// runs on each normalised column while it is in the cache (the layer's activation).
+  template <typename S, typename Y, typename Then = NoColumnStep>
+  void normalize(const S* params, Y& y, Tape<S>* tape, Then&& then = {}) const noexcept {
+    const Eigen::Map<const Eigen::Array<S, Width, 1>> gain(params);
+    const Eigen::Map<const Eigen::Array<S, Width, 1>> bias(params + Width);
     const S eps_s = static_cast<S>(eps);
     for (Index j = 0; j < y.cols(); ++j) {
-      auto col = y.col(j).array();
+      // A column of fixed size: unrolled reductions, no run-time loop bounds.
+      Eigen::Map<Eigen::Array<S, Width, 1>> col(y.col(j).data());
       const S mean = col.mean();
       col -= mean;
       const S rstd = S(1) / std::sqrt(col.square().mean() + eps_s);
@@ -68,7 +77,8 @@ class LayerNorm {
         tape->xhat.col(j) = col.matrix();
         tape->rstd(j) = rstd;
       }
-      col = col * gain.array() + bias.array();
+      col = col * gain + bias;
+      then(col, j);
     }
   }
 

@@ -82,8 +82,8 @@ class NormedLinear {
   void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
                Gemm<S>* gemm = nullptr) const noexcept {
     linear_.forward(params, x, y, gemm);
-    norm_.template normalize<S>(params + ln_offset, y, nullptr);
-    Act::forward(y);
+    // The activation on each column right after its LayerNorm, while it is in the cache.
+    norm_.template normalize<S>(params + ln_offset, y, nullptr, [](auto& column, Index) { Act::forward_column(column); });
   }
 
   /// Training forward: dropout drawn from `rng`, and what backward needs kept in `tape`.
@@ -104,9 +104,11 @@ class NormedLinear {
     }
     tape.ln.xhat.resize(Out, n);
     tape.ln.rstd.resize(1, n);
-    norm_.template normalize<S>(params + ln_offset, y, &tape.ln);
-    if constexpr (Act::needs_input) tape.pre = y;
-    Act::forward(y);
+    if constexpr (Act::needs_input) tape.pre.resize(Out, n);
+    norm_.template normalize<S>(params + ln_offset, y, &tape.ln, [&](auto& column, Index j) {
+      if constexpr (Act::needs_input) tape.pre.col(j) = column.matrix();
+      Act::forward_column(column);
+    });
   }
 
   /// Backward of forward_train: dL/dθ accumulated into `grads`, dL/dx into `*dx` if set.
