@@ -236,6 +236,17 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
       PASS_REGULAR_EXPRESSION "step-000000000-network.mp4.*step-000001000-network.mp4.*PASS")
   endif()
   if(SYSTEM_PYTHON3)
+    # docs/results.md's returns table against the committed metrics CSVs, and a copy of it
+    # with one number changed, which must be found.
+    set(results_docs ${PROJECT_SOURCE_DIR}/docs)
+    add_test(NAME "check_results: the results table agrees with its CSVs" COMMAND ${SYSTEM_PYTHON3}
+      ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${results_docs}/results.md ${results_docs}/results)
+    set_tests_properties("check_results: the results table agrees with its CSVs" PROPERTIES
+      PASS_REGULAR_EXPRESSION "all [0-9]+ rows agree with their CSVs")
+    add_test(NAME "check_results: a changed number is found" COMMAND bash -c
+      "sed 's/878.6\\*\\* ± 0.3/878.7** ± 0.3/' ${results_docs}/results.md > ${run_dir}_results.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_results.md ${results_docs}/results")
+    set_tests_properties("check_results: a changed number is found" PROPERTIES
+      PASS_REGULAR_EXPRESSION "'MPC, last' reads '878.7 ± 0.3', the CSV gives '878.6 ± 0.3'")
     add_test(NAME "plot_curves: learning curve PNG" COMMAND ${SYSTEM_PYTHON3}
       ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir} ${run_dir}_resumed --out ${run_dir}/curves.png)
     set_tests_properties("plot_curves: learning curve PNG" PROPERTIES FIXTURES_REQUIRED dmc_run
