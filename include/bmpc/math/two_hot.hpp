@@ -52,11 +52,9 @@ class TwoHot {
       throw ConfigError("TwoHot: the support needs finite vmin < vmax");
     }
     for (int i = 0; i < Bins; ++i) {
-      support_double_(i) = vmin_ + i * bin_size();
-      support_float_(i) = static_cast<float>(support_double_(i));
+      padded_double_(i) = vmin_ + i * bin_size();
+      padded_float_(i) = static_cast<float>(padded_double_(i));
     }
-    padded_double_.template head<Bins>() = support_double_;
-    padded_float_.template head<Bins>() = support_float_;
   }
 
   /// The first support point (symlog space).
@@ -106,16 +104,12 @@ class TwoHot {
     for (Eigen::Index j = 0; j < logits.cols(); ++j) out(0, j) = decode(logits.col(j));
   }
 
-  /// The support points as an array (float or double).
+  /// The support points as a Bins × 1 array expression (float or double).
   template <typename S>
-  const Eigen::Array<S, Bins, 1>& support_array() const noexcept {
+  auto support_array() const noexcept {
     static_assert(std::is_same_v<S, float> || std::is_same_v<S, double>,
                   "bmpc::TwoHot: scalars are float or double");
-    if constexpr (std::is_same_v<S, float>) {
-      return support_float_;
-    } else {
-      return support_double_;
-    }
+    return padded_support<S>().template head<Bins>();
   }
 
   /// ∂decode/∂logits for one column: symexp'(m) · softmax ⊙ (support - m),
@@ -167,7 +161,7 @@ class TwoHot {
   // Bins rounded up to a multiple of 16: whole packets of AVX-512, AVX and SSE.
   static constexpr int kPadded = (Bins + 15) / 16 * 16;
 
-  // The support points padded with zeros to kPadded.
+  // The support points, padded with zeros to kPadded (the one copy of the support).
   template <typename S>
   const Eigen::Array<S, kPadded, 1>& padded_support() const noexcept {
     if constexpr (std::is_same_v<S, float>) {
@@ -179,8 +173,6 @@ class TwoHot {
 
   double vmin_;
   double vmax_;
-  Eigen::Array<double, Bins, 1> support_double_;
-  Eigen::Array<float, Bins, 1> support_float_;
   Eigen::Array<double, kPadded, 1> padded_double_ = Eigen::Array<double, kPadded, 1>::Zero();
   Eigen::Array<float, kPadded, 1> padded_float_ = Eigen::Array<float, kPadded, 1>::Zero();
 };

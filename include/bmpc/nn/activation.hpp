@@ -50,10 +50,7 @@ struct Mish {
   static void forward(X&& x) noexcept {
     using S = typename std::decay_t<X>::Scalar;
     for_each_chunk(x.rows(), x.cols(), [&](Index j, Index i, Index len) {
-      auto a = x.col(j).segment(i, len).array();
-      const Chunk<S> e = a.min(S(20)).exp();
-      const Chunk<S> n = e * (e + S(2));
-      a = a * n / (n + S(2));
+      apply<Chunk<S>>(x.col(j).segment(i, len).array());
     });
   }
 
@@ -61,11 +58,7 @@ struct Mish {
   /// the same arithmetic as forward.
   template <typename Col>
   BMPC_FLATTEN static void forward_column(Col& a) noexcept {
-    using S = typename Col::Scalar;
-    using Column = Eigen::Array<S, Col::RowsAtCompileTime, 1>;
-    const Column e = a.min(S(20)).exp();
-    const Column n = e * (e + S(2));
-    a = a * n / (n + S(2));
+    apply<Eigen::Array<typename Col::Scalar, Col::RowsAtCompileTime, 1>>(a);
   }
 
   /// d ← d ⊙ mish'(in), mish'(x) = t + x (1 - t²) σ(x), t = tanh(softplus(x)).
@@ -89,6 +82,15 @@ struct Mish {
   static constexpr Index kChunk = 64;
   template <typename S>
   using Chunk = Eigen::Array<S, Eigen::Dynamic, 1, Eigen::ColMajor, kChunk, 1>;
+
+  // a ← mish(a), with intermediate values of type Tmp; e = exp(min(a, 20)), n = e (e + 2).
+  template <typename Tmp, typename A>
+  static void apply(A&& a) noexcept {
+    using S = typename std::decay_t<A>::Scalar;
+    const Tmp e = a.min(S(20)).exp();
+    const Tmp n = e * (e + S(2));
+    a = a * n / (n + S(2));
+  }
 
   // Calls f(column, first row, rows) for every column and every run of ≤ kChunk rows.
   template <typename F>

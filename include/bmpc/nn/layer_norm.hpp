@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstddef>
 
+#include "bmpc/detail/macros.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/init.hpp"
 #include "bmpc/nn/tensor.hpp"
@@ -66,6 +67,7 @@ class LayerNorm {
     const Eigen::Map<const Eigen::Array<S, Width, 1>> gain(params);
     const Eigen::Map<const Eigen::Array<S, Width, 1>> bias(params + Width);
     const S eps_s = static_cast<S>(eps);
+    BMPC_ASSERT(y.rows() == Width && y.innerStride() == 1, "LayerNorm::normalize: columns of Width contiguous values");
     for (Index j = 0; j < y.cols(); ++j) {
       // A column of fixed size: unrolled reductions, no run-time loop bounds.
       Eigen::Map<Eigen::Array<S, Width, 1>> col(y.col(j).data());
