@@ -1,11 +1,10 @@
 // The hot paths of BMPC at docs/algorithm.md's defaults: one acting plan (1M and small presets,
 // obs 24 / action 6), one reanalysis plan of 60 observations, one full update at batch
-// 256, and one network-policy forward for a single observation (in the model and in
-// the deployed bmpc::Policy, and from the full training agent with its heap size);
-// planning with 1 and 2
-// threads. GFLOP/s counts the matrix products of the networks (2 · in · out per sample
-// and layer forward, 3× for forward + backward). Each row also reports, for its thread
-// count, the machine's fp32 peak (`peak`, peak.hpp: the figure every share in
+// 256 (also at the cpu preset), each on 1 and 2 threads, and one network-policy forward
+// for a single observation (in the model and in the deployed bmpc::Policy, and from the
+// full training agent with its heap size). GFLOP/s counts the matrix products of the
+// networks (2 · in · out per sample and layer forward, 3× for forward + backward). Each
+// row also reports, for its thread count, the machine's fp32 peak (`peak`, peak.hpp: the figure every share in
 // docs/performance.md is taken of) and plain Eigen products of the planner's shapes
 // (`gemm`, a reference), both measured in the same run.
 //
@@ -16,6 +15,7 @@
 #include <bmpc/bmpc.hpp>
 #include <bmpc/planning/mppi.hpp>
 
+#include "../examples/mujoco/programs/presets.hpp"
 #include "flops.hpp"
 #include "peak.hpp"
 #include <chrono>
@@ -112,9 +112,12 @@ void BM_plan_reanalysis(benchmark::State& state) {
 template <Dims D>
 void BM_update(benchmark::State& state) {
   using M = Learner<D>;
+  const int threads = static_cast<int>(state.range(0));
+  ThreadPool pool(threads);
   ModelConfig config;
   config.discount = 0.99;
   M model(config, LearnerConfig{}, 1);
+  model.set_thread_pool(pool);
   const int h = 3;
   const Index b = 256;
   TrainingBatch<D, float> batch;
@@ -127,7 +130,7 @@ void BM_update(benchmark::State& state) {
   for (auto _ : state) {
     benchmark::DoNotOptimize(model.update(batch).model.total);
   }
-  report(state, update_flops<M>(h, b), 1);
+  report(state, update_flops<M>(h, b), threads);
 }
 
 template <Dims D>
@@ -175,6 +178,7 @@ void BM_training_agent_policy(benchmark::State& state) {
 
 constexpr Dims k1M = Preset1M<24, 6>;
 constexpr Dims kSmall = PresetSmall<24, 6>;
+constexpr Dims kCpu = programs::PresetCpu<24, 6>;
 
 BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Arg(2)->Iterations(1);
 BENCHMARK(bench::BM_bf16_peak)->Arg(1)->Arg(2)->Iterations(1);
@@ -182,8 +186,9 @@ BENCHMARK_TEMPLATE(BM_plan_acting, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillis
 BENCHMARK_TEMPLATE(BM_plan_acting, kSmall)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_plan_reanalysis, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_plan_reanalysis, kSmall)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_TEMPLATE(BM_update, k1M)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_TEMPLATE(BM_update, kSmall)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_update, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_update, kSmall)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_update, kCpu)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_policy_forward, k1M)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_policy_forward, kSmall)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_deployed_policy, k1M)->Unit(benchmark::kMicrosecond);

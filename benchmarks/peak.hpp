@@ -10,7 +10,7 @@
 
 #include <benchmark/benchmark.h>
 
-#include <bmpc/planning/thread_pool.hpp>
+#include <bmpc/distributed/thread_pool.hpp>
 #include <immintrin.h>
 #include <chrono>
 #include <map>

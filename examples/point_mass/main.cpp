@@ -65,7 +65,7 @@ int main(int argc, char** argv) try {
   app.add_option("--steps", o.steps, "agent steps")->capture_default_str()->check(CLI::Range(1L, 1L << 40));
   app.add_option("--seed", o.seed, "seed of the agent and the environment")->capture_default_str()
       ->check(CLI::Range(0L, 1L << 40));
-  app.add_option("--threads", o.threads, "planner threads")->capture_default_str()->check(CLI::Range(1L, 256L));
+  app.add_option("--threads", o.threads, "threads of the planner and the update")->capture_default_str()->check(CLI::Range(1L, 256L));
   app.add_option("--out", o.out, "output folder")->capture_default_str();
   app.add_option("--resume", o.resume, "continue from this checkpoint")->check(CLI::ExistingFile);
   if (const int code = examples::parse_command_line(app, argc, argv); code >= 0) return code;

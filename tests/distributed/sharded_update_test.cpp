@@ -1,10 +1,13 @@
-// Data-parallel training (docs/distributed.md): two learners, each given half of a batch
-// and averaging through a communicator, take the update of one learner on the whole batch.
+// Data-parallel training (docs/distributed.md, docs/design.md): two learners, each given
+// half of a batch and averaging through a communicator, take the update of one learner on
+// the whole batch; so does one learner whose update runs its batch's shards on a pool of
+// threads.
 
 #include <catch2/catch.hpp>
 
 #include <thread>
 
+#include "bmpc/agent/config.hpp"
 #include "bmpc/model.hpp"
 #include "distributed/batch_slices.hpp"
 #include "distributed/in_process_group.hpp"
@@ -68,6 +71,132 @@ TEST_CASE("two ranks with half a batch each take the whole batch's update", "[di
   }
   // The updates changed the weights: the comparison is not of untouched parameters.
   CHECK(whole.rest_adam().step == 3);
+}
+
+// The update of one batch by a learner on one thread and by the same learner on a pool of
+// `threads`, with every random draw fixed: the two agree up to the order of the sums.
+template <Dims D>
+void check_threads_take_one_thread_update(const ModelConfig& model_config, const LearnerConfig& config, Index size,
+                                          int threads, bool episodic = false) {
+  using L = Learner<D, double>;
+  const int h = 3;
+  Rng rng(17);
+  auto [batch, td, pi] = test::random_update<D>(h, size, rng);
+  if (episodic) {
+    for (Index i = 0; i < batch.terminated.size(); ++i) batch.terminated.data()[i] = rng.uniform() < 0.3 ? 1.0 : 0.0;
+  }
+  // A max-Q policy steps on all H + 1 latents: one more step of noise.
+  nn::Batch<double, D.action> pi_q(D.action, (h + 1) * size), pi_b(D.action, h * size);
+  test::fill_normal(pi_q, rng);
+  test::fill_normal(pi_b, rng);
+  const bool a_max_q = config.objective == PolicyObjective::max_q;
+  const bool b_max_q = config.b_objective == PolicyObjective::max_q;
+  const MemberPair pair_td{0, 1}, pair_pi{1, 0};
+  typename L::Noise noise{.td = &td, .policy = a_max_q ? &pi_q : &pi, .policy_b = b_max_q ? &pi_q : &pi_b};
+  if constexpr (L::q_value) {
+    noise.pair_td = &pair_td;
+    noise.pair_pi = &pair_pi;
+  }
+
+  L one(model_config, config, 5), many(model_config, config, 5);
+  ThreadPool pool(threads);
+  many.set_thread_pool(pool);
+  for (int step = 0; step < 3; ++step) {
+    INFO("update " << step << ", " << threads << " threads, " << size << " sequences");
+    const auto expected = one.update(batch, UpdatePhase::training, noise);
+    const auto got = many.update(batch, UpdatePhase::training, noise);
+    CHECK((many.model().model_params() - one.model().model_params()).cwiseAbs().maxCoeff() < 1e-12);
+    for (int k = 0; k < D.num_policies; ++k) {
+      CHECK((many.model().policy_params(k) - one.model().policy_params(k)).cwiseAbs().maxCoeff() < 1e-12);
+      CHECK(many.scale(k).value() == Approx(one.scale(k).value()).epsilon(1e-12));
+    }
+    if (episodic) {
+      CHECK((many.model().termination_params() - one.model().termination_params()).cwiseAbs().maxCoeff() < 1e-12);
+      CHECK(got.model.termination == Approx(expected.model.termination).epsilon(1e-12));
+    }
+    CHECK((many.target_value_params() - one.target_value_params()).cwiseAbs().maxCoeff() < 1e-12);
+    CHECK(got.model.total == Approx(expected.model.total).epsilon(1e-12));
+    CHECK(got.model.consistency == Approx(expected.model.consistency).epsilon(1e-12));
+    CHECK(got.model.value == Approx(expected.model.value).epsilon(1e-12));
+    CHECK(got.model_grad_norm == Approx(expected.model_grad_norm).epsilon(1e-12));
+    CHECK(got.policy_loss == Approx(expected.policy_loss).epsilon(1e-12));
+    CHECK(got.policy_grad_norm == Approx(expected.policy_grad_norm).epsilon(1e-12));
+    CHECK(got.policy_std == Approx(expected.policy_std).epsilon(1e-12));
+    CHECK(got.policy_entropy == Approx(expected.policy_entropy).epsilon(1e-12));
+    CHECK(got.kl == Approx(expected.kl).epsilon(1e-12));
+    CHECK(got.policy_b_loss == Approx(expected.policy_b_loss).epsilon(1e-12));
+    CHECK(got.policy_updated);
+  }
+  // The updates changed the weights: the comparison is not of untouched parameters.
+  CHECK(one.rest_adam().step == 3);
+  CHECK(one.policy_adam(0).step == 3);
+}
+
+TEST_CASE("an update on several threads takes the one-thread update", "[distributed][threads]") {
+  LearnerConfig config;
+  config.value_dropout = 0.0;  // the masks of several shards come from their own streams
+  ModelConfig model_config;
+  model_config.discount = 0.99;
+  SECTION("BMPC, two threads, equal shards") { check_threads_take_one_thread_update<kTiny>(model_config, config, 8, 2); }
+  SECTION("BMPC, two threads, shards of 3 and 4 sequences") {
+    check_threads_take_one_thread_update<kTiny>(model_config, config, 7, 2);
+  }
+  SECTION("BMPC, three threads, a value target of three imagined steps") {
+    config.td_horizon = 3;
+    check_threads_take_one_thread_update<kTiny>(model_config, config, 8, 3);
+  }
+  SECTION("more threads than sequences: one shard per sequence") {
+    check_threads_take_one_thread_update<kTiny>(model_config, config, 2, 3);
+  }
+}
+
+constexpr Dims kTinyQ = recipe_dims(kTiny, Recipe::variant1);
+
+TEST_CASE("the recipes' updates on several threads take the one-thread update", "[distributed][threads]") {
+  for (Recipe recipe : {Recipe::tdmpc2, Recipe::variant1}) {
+    AgentConfig agent = apply_recipe(AgentConfig{}, recipe);
+    agent.learner.value_dropout = 0.0;
+    agent.model.discount = 0.99;
+    INFO(names(recipe)[static_cast<int>(recipe)]);
+    // variant 1's sizes serve both: TD-MPC2 trains the first of its two policies.
+    if (recipe == Recipe::variant1) {
+      check_threads_take_one_thread_update<kTinyQ>(agent.model, agent.learner, 7, 2);
+    } else {
+      constexpr Dims kOne = recipe_dims(kTiny, Recipe::tdmpc2);
+      agent.model.episodic = true;
+      check_threads_take_one_thread_update<kOne>(agent.model, agent.learner, 6, 2, true);
+    }
+  }
+}
+
+TEST_CASE("an update on several threads is the same from run to run", "[distributed][threads]") {
+  // Dropout on and nothing fixed: every draw comes from the learner's seed.
+  LearnerConfig config;
+  config.value_dropout = 0.1;
+  const int h = 3;
+  const Index size = 9;
+  Rng rng(23);
+  const auto [batch, td, pi] = test::random_update<kTiny>(h, size, rng);
+  ModelConfig model_config;
+  model_config.discount = 0.99;
+  Tiny first(model_config, config, 5), second(model_config, config, 5), one(model_config, config, 5);
+  ThreadPool pool_a(2), pool_b(2);
+  first.set_thread_pool(pool_a);
+  second.set_thread_pool(pool_b);
+  for (int step = 0; step < 3; ++step) {
+    const auto a = first.update(batch);
+    const auto b = second.update(batch);
+    one.update(batch);
+    CHECK(a.model.total == b.model.total);
+    CHECK(a.policy_loss == b.policy_loss);
+  }
+  CHECK(first.model().model_params() == second.model().model_params());
+  CHECK(first.model().policy_params() == second.model().policy_params());
+  CHECK(first.target_value_params() == second.target_value_params());
+  CHECK(first.rng()() == second.rng()());
+  // Dropout masks of their own: not the one-thread update's draw, but close to it.
+  CHECK(first.model().model_params() != one.model().model_params());
+  CHECK((first.model().model_params() - one.model().model_params()).cwiseAbs().maxCoeff() < 1e-2);
 }
 
 }  // namespace sharded_update

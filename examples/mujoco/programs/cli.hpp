@@ -113,7 +113,7 @@ inline void add_train_options(CLI::App& app, TrainOptions& o, bool& list) {
   app.add_option("--recipe", o.recipe, "learning recipe: bmpc, tdmpc2, variant1, variant2, variant3, variant3_released")
       ->capture_default_str();
   app.add_flag("--episodic", o.episodic, "learn terminations (tasks that terminate turn it on by themselves)");
-  app.add_option("--threads", o.threads, "planner threads")->capture_default_str()->check(CLI::Range(1, 256));
+  app.add_option("--threads", o.threads, "threads of the planner and the update")->capture_default_str()->check(CLI::Range(1, 256));
   app.add_option("--eval-every", o.eval_every, "steps between evaluations")->capture_default_str()->check(kPositive);
   app.add_option("--eval-episodes", o.eval_episodes, "episodes per evaluation")->capture_default_str()->check(kNonNegative);
   app.add_option("--checkpoint-every", o.checkpoint_every, "steps between checkpoints (0: at the end only)")

@@ -31,7 +31,7 @@
 #include "bmpc/model/learner.hpp"
 #include "bmpc/model/model.hpp"
 #include "bmpc/planning/mppi.hpp"
-#include "bmpc/planning/thread_pool.hpp"
+#include "bmpc/distributed/thread_pool.hpp"
 
 namespace bmpc {
 
@@ -323,6 +323,7 @@ class Agent {
         buffer_(config_.buffer_capacity),
         rng_(config_.seed + 2),
         act_ws_(learner_.model().make_workspace(1)) {
+    learner_.set_thread_pool(*pool_);
     keep_good_state();
   }
 

@@ -6,7 +6,9 @@
 /// trace of the last update, and the update steps, each public so that tests can
 /// compare every intermediate. One class serves every recipe: a V or Q ensemble (from
 /// the Dims), the model-based or Q-iteration value target, imitation or max-Q policies,
-/// and the termination head of episodic models.
+/// and the termination head of episodic models. Given a thread pool, an update splits its
+/// batch into shards of sequences, one per thread (docs/design.md, "The update on several
+/// threads").
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -19,6 +21,7 @@
 #include <vector>
 
 #include "bmpc/distributed/communicator.hpp"
+#include "bmpc/distributed/thread_pool.hpp"
 #include "bmpc/error.hpp"
 #include "bmpc/io/state.hpp"
 #include "bmpc/math/gaussian.hpp"
@@ -154,14 +157,12 @@ class Learner {
       : config_((config.validate(), check_recipe(model_config, config), config)),
         model_(model_config),
         rng_(seed),
-        grads_(nn::Arena<S>::Zero(model_param_count)),
-        termination_grads_(nn::Arena<S>::Zero(model_.termination_params().size())),
         target_value_(nn::Arena<S>::Zero(ModelType::value_param_count)),
         encoder_adam_(Encoder::param_count),
         rest_adam_(model_param_count - Encoder::param_count),
         termination_adam_(model_.termination_params().size()) {
+    add_shard();
     for (auto& p : policies_) {
-      p.grads = nn::Arena<S>::Zero(policy_param_count);
       p.adam = nn::AdamState<S>(policy_param_count);
       p.scale = RunningScale<S>(typename RunningScale<S>::Options{.tau = config_.scale_tau});
     }
@@ -195,20 +196,27 @@ class Learner {
   void set_communicator(Communicator& comm) noexcept { comm_ = &comm; }
   /// The ranks this learner trains with.
   Communicator& communicator() const noexcept { return *comm_; }
+  /// Runs every update on the threads of `pool` (not owned; must outlive the learner's
+  /// updates): each thread computes the value targets, losses and gradients of its shard
+  /// of the batch's sequences, and the shards' gradients are summed in shard order. For a
+  /// given thread count the results are the same from run to run; against one thread they
+  /// differ by the order of float sums. The default is one thread.
+  void set_thread_pool(ThreadPool& pool) noexcept { pool_ = &pool; }
   /// The learner's generator (initialisation, dropout, default update noise).
   Rng& rng() noexcept { return rng_; }
-  /// What the last update computed.
-  const Trace& trace() const noexcept { return trace_; }
+  /// What the last update computed (the first shard's columns in an update on several
+  /// threads).
+  const Trace& trace() const noexcept { return shards_[0].trace; }
   /// What the last step of policy `k` computed (policy A's is also in trace()).
   const PolicyTrace& policy_trace(int k) const noexcept {
-    return k == 0 ? static_cast<const PolicyTrace&>(trace_) : policy_b_trace_;
+    return k == 0 ? static_cast<const PolicyTrace&>(shards_[0].trace) : shards_[0].policy_b_trace;
   }
   /// Reward logits of the last model_forward at (z_t, a_t), t < H.
-  const Batch<num_bins>& reward_logits() const noexcept { return tapes_.reward.output(); }
+  const Batch<num_bins>& reward_logits() const noexcept { return shards_[0].tapes.reward.output(); }
   /// Value logits of member q in the last model_forward at z_t (or [z_t, a_t]), t < H.
-  const Batch<num_bins>& value_logits(int q) const noexcept { return tapes_.value[q].output(); }
+  const Batch<num_bins>& value_logits(int q) const noexcept { return shards_[0].tapes.value[q].output(); }
   /// Outputs (μ_raw; s_raw) of policy `k`'s last step.
-  const Batch<2 * D.action>& policy_outputs(int k = 0) const noexcept { return state(k).tape.output(); }
+  const Batch<2 * D.action>& policy_outputs(int k = 0) const noexcept { return shards_[0].policy[k].tape.output(); }
   /// The running scale of policy `k`'s loss (KL for imitation, Q for max-Q).
   RunningScale<S>& scale(int k = 0) noexcept { return state(k).scale; }
   /// The running scale of policy `k`'s loss.
@@ -224,11 +232,11 @@ class Learner {
   }
 
   /// Gradients of the model arena, same layout.
-  nn::Arena<S>& model_grads() noexcept { return grads_; }
+  nn::Arena<S>& model_grads() noexcept { return shards_[0].grads; }
   /// Gradients of the termination head (empty unless episodic).
-  nn::Arena<S>& termination_grads() noexcept { return termination_grads_; }
+  nn::Arena<S>& termination_grads() noexcept { return shards_[0].termination_grads; }
   /// Gradients of policy `k`'s arena.
-  nn::Arena<S>& policy_grads(int k = 0) noexcept { return state(k).grads; }
+  nn::Arena<S>& policy_grads(int k = 0) noexcept { return shards_[0].policy[k].grads; }
   /// The Polyak target of the value ensemble: num_q value blocks.
   nn::Arena<S>& target_value_params() noexcept { return target_value_; }
   /// The Polyak target of the value ensemble: num_q value blocks.
@@ -280,23 +288,56 @@ class Learner {
   /// in pretraining only the max-Q ones) on the rollout latents; then Polyak averaging
   /// of the target. `noise` may fix the randomness. A non-finite model loss or gradient
   /// skips the whole update and changes nothing; a non-finite policy loss skips that
-  /// policy's step.
+  /// policy's step. With a thread pool (set_thread_pool) each thread computes one shard
+  /// of the batch's sequences (docs/design.md, "The update on several threads").
   UpdateInfo<S> update(const TrainingBatch<D, S>& batch, UpdatePhase phase = UpdatePhase::training,
                        Noise noise = {}) {
     check_batch(batch);
     const Index b = batch.size;
     const Index n = Index{batch.horizon} * b;
     UpdateInfo<S> info;
-    compute_td_targets(batch, noise.td != nullptr ? *noise.td : draw_noise(n), noise.pair_td);
-    info.model = model_forward(batch);
-    model_backward(batch);
+    // The update's randomness is drawn here, in one order whatever the number of shards:
+    // the value targets' policy noise of every imagined step, then their pair of members.
+    const int td_steps = q_value ? 1 : config_.td_horizon;
+    td_eps_.resize(action_dim, td_steps * n);
+    if (noise.td != nullptr) check_size("update: noise.td columns", n, noise.td->cols());
+    for (int k = 0; k < td_steps; ++k) {
+      if (k == 0 && noise.td != nullptr) td_eps_.leftCols(n) = *noise.td;
+      else rng_.fill_normal(td_eps_.middleCols(k * n, n).data(), n * action_dim);
+    }
+    const MemberPair td_pair = noise.pair_td != nullptr ? *noise.pair_td : draw_pair(num_q, rng_);
+    const int shards = prepare_shards(b);
+    run_shards(shards, [&](Shard& sh) {
+      const TrainingBatch<D, S>& mine = shards == 1 ? batch : sh.batch;
+      if (shards > 1) {
+        take_sequences(batch, sh.first, sh.size, sh.batch);
+        take_columns(td_eps_, td_steps * batch.horizon, b, sh.first, sh.size, sh.td_eps);
+      }
+      compute_td_targets(sh, mine, shards == 1 ? td_eps_ : sh.td_eps, td_pair);
+      sh.losses = model_forward(sh, mine);
+      model_backward(sh, mine);
+    });
+    info.model = shards_[0].losses;
+    if (shards > 1) {
+      info.model = {};
+      for (int s = 0; s < shards; ++s) {
+        const Shard& sh = shards_[s];
+        info.model.consistency += sh.weight * sh.losses.consistency;
+        info.model.reward += sh.weight * sh.losses.reward;
+        info.model.value += sh.weight * sh.losses.value;
+        info.model.termination += sh.weight * sh.losses.termination;
+        info.model.total += sh.weight * sh.losses.total;
+      }
+      reduce_shards(shards, [](Shard& sh) -> nn::Arena<S>& { return sh.grads; });
+      reduce_shards(shards, [](Shard& sh) -> nn::Arena<S>& { return sh.termination_grads; });
+    }
     // Several ranks (docs/distributed.md): the mean of their gradients and losses, before
     // the norm, the clip and the finiteness check, so that every rank takes the same step.
-    average(grads_);
-    average(termination_grads_);
+    average(model_grads());
+    average(termination_grads());
     average({&info.model.consistency, &info.model.reward, &info.model.value, &info.model.termination,
              &info.model.total});
-    const S norm = nn::global_norm<S>({grads_, termination_grads_});
+    const S norm = nn::global_norm<S>({model_grads(), termination_grads()});
     info.model_grad_norm = norm;
     if (!std::isfinite(info.model.total) || !std::isfinite(norm)) {
       info.skipped = true;
@@ -306,23 +347,62 @@ class Learner {
     for (int k = 0; k < num_policies; ++k) {
       const bool imitation = objective(k) == PolicyObjective::imitation;
       if (phase == UpdatePhase::pretraining && imitation) continue;
+      // Imitation learns on the rollout latents z_0..z_{H-1} from before the model step;
+      // max-Q on all H + 1 of them, against the post-step Q (docs/recipes.md §3.4).
+      const int steps = imitation ? batch.horizon : batch.horizon + 1;
       const auto* fixed = k == 0 ? noise.policy : noise.policy_b;
-      S loss = 0;
-      if (imitation) {
-        // The rollout latents z_0..z_{H-1} from before the model step, detached.
-        loss = policy_forward(trace_.zs.leftCols(n), batch.expert_mean, batch.expert_std,
-                              fixed != nullptr ? *fixed : draw_noise(n), b, true, k);
-        policy_backward(batch.expert_mean, batch.expert_std, b, k);
-      } else if constexpr (q_value) {  // check_recipe admits max-Q policies only with a Q ensemble
-        // All H + 1 rollout latents, detached, against the post-step Q (docs/recipes.md §3.4).
-        loss = q_policy_forward(trace_.zs, fixed != nullptr ? *fixed : draw_noise(n + b), b, true, noise.pair_pi, k);
-        q_policy_backward(b, k);
+      if (fixed != nullptr) check_size("update: policy noise columns", steps * b, fixed->cols());
+      const Batch<action_dim>& eps = fixed != nullptr ? *fixed : draw_noise(steps * b);
+      MemberPair pair{0, 1};
+      if (!imitation) pair = noise.pair_pi != nullptr ? *noise.pair_pi : draw_pair(num_q, rng_);
+      run_shards(shards, [&](Shard& sh) {
+        const TrainingBatch<D, S>& mine = shards == 1 ? batch : sh.batch;
+        if (shards > 1) take_columns(eps, steps, b, sh.first, sh.size, sh.policy_eps);
+        const Batch<action_dim>& my_eps = shards == 1 ? eps : sh.policy_eps;
+        const auto zs = sh.trace.zs.leftCols(steps * sh.size);
+        if (imitation) {
+          policy_columns(sh, zs, mine.expert_mean, mine.expert_std, my_eps, k);
+        } else if constexpr (q_value) {
+          q_policy_columns(sh, zs, my_eps, pair, k);
+        }
+      });
+      // The running scale sees the t = 0 values of the whole batch, in sequence order.
+      if (shards == 1) {
+        const PolicyTrace& tr = trace_of(shards_[0], k);
+        update_scale_from(state(k).scale, imitation ? tr.kl.data() : tr.q.data(), b, trace_of(shards_[0], k).scale_step);
+      } else {
+        scale_values_.resize(b);
+        for (int s = 0; s < shards; ++s) {
+          const PolicyTrace& tr = trace_of(shards_[s], k);
+          const auto& values = imitation ? tr.kl : tr.q;
+          std::copy(values.data(), values.data() + shards_[s].size, scale_values_.data() + shards_[s].first);
+        }
+        update_scale_from(state(k).scale, scale_values_.data(), b, trace_of(shards_[0], k).scale_step);
       }
-      const PolicyTrace& tr = policy_trace(k);
-      S policy_std = tr.pi_std.mean(), entropy = -tr.log_prob_c.mean(), kl = imitation ? tr.kl.mean() : S(0);
-      average(state(k).grads);
+      run_shards(shards, [&](Shard& sh) {
+        const TrainingBatch<D, S>& mine = shards == 1 ? batch : sh.batch;
+        if (imitation) {
+          sh.policy_loss = policy_loss(sh, sh.size, k);
+          policy_backward(sh, mine.expert_mean, mine.expert_std, sh.size, k);
+        } else if constexpr (q_value) {
+          sh.policy_loss = q_policy_loss(sh, sh.size, k);
+          q_policy_backward(sh, sh.size, k);
+        }
+      });
+      S loss = 0, policy_std = 0, entropy = 0, kl = 0;
+      for (int s = 0; s < shards; ++s) {
+        const Shard& sh = shards_[s];
+        const PolicyTrace& tr = trace_of(sh, k);
+        const S w = shards == 1 ? S(1) : sh.weight;
+        loss += w * sh.policy_loss;
+        policy_std += w * tr.pi_std.mean();
+        entropy += w * -tr.log_prob_c.mean();
+        if (imitation) kl += w * tr.kl.mean();
+      }
+      if (shards > 1) reduce_shards(shards, [k](Shard& sh) -> nn::Arena<S>& { return sh.policy[k].grads; });
+      average(policy_grads(k));
       average({&loss, &policy_std, &entropy, &kl});
-      const S pi_norm = nn::global_norm<S>({state(k).grads});
+      const S pi_norm = nn::global_norm<S>({policy_grads(k)});
       const bool finite = std::isfinite(loss) && std::isfinite(pi_norm);
       if (finite) apply_policy_step(k);
       else info.policy_skipped = true;
@@ -354,72 +434,14 @@ class Learner {
   void compute_td_targets(const TrainingBatch<D, S>& batch, const Batch<action_dim>& eps,
                           const MemberPair* pair = nullptr) {
     check_batch(batch);
-    const Index b = batch.size;
-    const Index n = Index{batch.horizon} * b;
+    const Index n = Index{batch.horizon} * batch.size;
     check_size("compute_td_targets: eps columns", n, eps.cols());
-    Trace& tr = trace_;
-    ensure_train_workspace((batch.horizon + 1) * b);
-    Workspace& ws = train_ws_;
-    tr.true_zs.resize(latent_dim, (batch.horizon + 1) * b);
-    model_.encode(batch.obs, tr.true_zs, ws);
-
-    const PolicyHead& head = model_.config().policy;
-    tr.td_policy_mean.resize(action_dim, n);
-    tr.td_policy_std.resize(action_dim, n);
-    tr.td_action.resize(action_dim, n);
-    tr.td_reward.resize(1, n);
-    tr.td_alive.setOnes(1, n);
-    tr.td_target_value.resize(1, n);
-    tr.td_target_members.resize(num_q, n);
-    for (auto& logits : tr.td_target_logits) logits.resize(num_bins, n);
-    nn::BatchRef<S, action_dim> mean_ref(tr.td_policy_mean), std_ref(tr.td_policy_std);
-    const S gamma = static_cast<S>(model_.discount());
-
-    if constexpr (q_value) {
-      // Q-iteration (3a): bootstrap from the next observation's encoding and the observed reward.
-      const auto z_next = tr.true_zs.middleCols(b, n);
-      model_.sample_policy(z_next, eps, head.kind, head.log_std, tr.td_action, ws, &mean_ref, &std_ref, 0);
-      tr.td_pair = pair != nullptr ? *pair : draw_pair(num_q, rng_);
-      const Reduce reduce = config_.value_target == ValueTarget::q_min ? Reduce::minimum : Reduce::average;
-      model_.ensemble_value(target_value_.data(), model_.concat(z_next, tr.td_action, ws), tr.td_target_value, ws,
-                            tr.td_pair, reduce, &tr.td_target_logits, &tr.td_target_members);
-      tr.td_reward = batch.reward;
-      if (model_.config().episodic) tr.td_alive = (S(1) - batch.terminated.array()).matrix();
-      tr.td_targets = (tr.td_reward.array() + gamma * tr.td_alive.array() * tr.td_target_value.array()).matrix();
-    } else {
-      // Model-based (3b): an imagined rollout through policy A, the learned reward and dynamics.
-      tr.td_next_z.resize(latent_dim, n);
-      tr.td_targets.setZero(1, n);
-      rollout_z_ = tr.true_zs.leftCols(n);
-      rollout_a_.resize(action_dim, n);
-      done_.resize(1, n);
-      double discount = 1.0;
-      for (int k = 0; k < config_.td_horizon; ++k) {
-        const Batch<action_dim>& e = k == 0 ? eps : draw_noise(n);
-        model_.sample_policy(rollout_z_, e, head.kind, head.log_std, rollout_a_, ws, k == 0 ? &mean_ref : nullptr,
-                             k == 0 ? &std_ref : nullptr, 0);
-        model_.reward(rollout_z_, rollout_a_, tr.td_reward, ws);
-        if (k == 0) {
-          tr.td_action = rollout_a_;
-          tr.td_reward_logits = ws.logits.leftCols(n);
-        }
-        if (model_.config().episodic) tr.td_reward.array() *= tr.td_alive.array();
-        tr.td_targets += static_cast<S>(discount) * tr.td_reward;
-        model_.next(rollout_z_, rollout_a_, tr.td_next_z, ws);
-        rollout_z_ = tr.td_next_z;
-        if (model_.config().episodic) {
-          // After a predicted termination of the imagined transition nothing more counts.
-          model_.termination(rollout_z_, done_, ws);
-          tr.td_alive.array() *= S(1) - done_.array();
-        }
-        discount *= model_.discount();
-      }
-      tr.td_pair = draw_pair(num_q, rng_);
-      model_.ensemble_value(target_value_.data(), rollout_z_, tr.td_target_value, ws, tr.td_pair, Reduce::average,
-                            &tr.td_target_logits, &tr.td_target_members);
-      if (model_.config().episodic) tr.td_target_value.array() *= tr.td_alive.array();
-      tr.td_targets += static_cast<S>(discount) * tr.td_target_value;
-    }
+    const int td_steps = q_value ? 1 : config_.td_horizon;
+    td_eps_.resize(action_dim, td_steps * n);
+    td_eps_.leftCols(n) = eps;
+    for (int k = 1; k < td_steps; ++k) rng_.fill_normal(td_eps_.middleCols(k * n, n).data(), n * action_dim);
+    Shard& sh = single_shard();
+    compute_td_targets(sh, batch, td_eps_, pair != nullptr ? *pair : draw_pair(num_q, rng_));
   }
 
   /// Step 2 (docs/algorithm.md §3.2): the latent rollout and the model losses (training
@@ -427,155 +449,31 @@ class Learner {
   /// episodic model also the termination loss. Keeps what model_backward needs.
   ModelLosses<S> model_forward(const TrainingBatch<D, S>& batch) {
     check_batch(batch);
-    const int h = batch.horizon;
-    const Index b = batch.size;
-    const Index n = Index{h} * b;
-    BMPC_ASSERT(trace_.td_targets.cols() == n, "model_forward: compute_td_targets first");
-    Trace& tr = trace_;
-    const S* params = model_.model_params().data();
-    tr.zs.resize(latent_dim, (h + 1) * b);
-    tr.za.resize(za_dim, n);
-    tapes_.dynamics.resize(static_cast<std::size_t>(h));
-    tr.zs.leftCols(b) = model_.encoder().forward_train(params + ModelType::encoder_offset, batch.obs.leftCols(b),
-                                                        tapes_.encoder, rng_);
-    for (int t = 0; t < h; ++t) {
-      tr.za.middleCols(t * b, b).topRows(latent_dim) = tr.zs.middleCols(t * b, b);
-      tr.za.middleCols(t * b, b).bottomRows(action_dim) = batch.action.middleCols(t * b, b);
-      tr.zs.middleCols((t + 1) * b, b) =
-          model_.dynamics().forward_train(params + ModelType::dynamics_offset, tr.za.middleCols(t * b, b),
-                                          tapes_.dynamics[static_cast<std::size_t>(t)], rng_);
-    }
-    const auto& reward_logits =
-        model_.reward_net().forward_train(params + ModelType::reward_offset, tr.za, tapes_.reward, rng_);
-    for (int q = 0; q < num_q; ++q) {
-      if constexpr (q_value) {
-        value_train_.forward_train(model_.value_params(q), tr.za, tapes_.value[q], rng_);
-      } else {
-        value_train_.forward_train(model_.value_params(q), tr.zs.leftCols(n), tapes_.value[q], rng_);
-      }
-    }
-
-    const TwoHot<num_bins>& two_hot = model_.two_hot();
-    ModelLosses<S> losses;
-    tr.consistency_per_step.assign(static_cast<std::size_t>(h), S(0));
-    tr.reward_ce.resize(1, n);
-    tr.value_ce.resize(num_q, n);
-    d_reward_logits_.resize(num_bins, n);
-    for (int q = 0; q < num_q; ++q) d_value_logits_[q].resize(num_bins, n);
-    double weight = 1.0;
-    for (int t = 0; t < h; ++t) {
-      const S consistency =
-          (tr.zs.middleCols((t + 1) * b, b) - tr.true_zs.middleCols((t + 1) * b, b)).squaredNorm() /
-          static_cast<S>(latent_dim * b);
-      tr.consistency_per_step[static_cast<std::size_t>(t)] = consistency;
-      S reward_sum = 0, value_sum = 0;
-      for (Index j = t * b; j < (t + 1) * b; ++j) {
-        auto grad = d_reward_logits_.col(j);
-        tr.reward_ce(0, j) = two_hot.cross_entropy(reward_logits.col(j), batch.reward(0, j), &grad);
-        reward_sum += tr.reward_ce(0, j);
-        for (int q = 0; q < num_q; ++q) {
-          auto vgrad = d_value_logits_[q].col(j);
-          tr.value_ce(q, j) = two_hot.cross_entropy(tapes_.value[q].output().col(j), tr.td_targets(0, j), &vgrad);
-          value_sum += tr.value_ce(q, j);
-        }
-      }
-      const S w = static_cast<S>(weight);
-      losses.consistency += w * consistency;
-      losses.reward += w * reward_sum / static_cast<S>(b);
-      losses.value += w * value_sum / static_cast<S>(b * num_q);
-      weight *= config_.rho;
-    }
-    losses.consistency /= static_cast<S>(h);
-    losses.reward /= static_cast<S>(h);
-    losses.value /= static_cast<S>(h);
-    losses.total = static_cast<S>(config_.consistency_coef) * losses.consistency +
-                   static_cast<S>(config_.reward_coef) * losses.reward +
-                   static_cast<S>(config_.value_coef) * losses.value;
-    if (model_.config().episodic) {
-      // Binary cross-entropy with logits of the head at z_1..z_H against d_0..d_{H-1},
-      // averaged over H · B, no ρ weights (docs/algorithm.md §8).
-      tr.termination_logits = model_.termination_net().forward_train(
-          model_.termination_params().data(), tr.zs.middleCols(b, n), tapes_.termination, rng_);
-      d_termination_.resize(1, n);
-      S sum = 0;
-      for (Index j = 0; j < n; ++j) {
-        const S x = tr.termination_logits(0, j), d = batch.terminated(0, j);
-        sum += std::max(x, S(0)) - x * d + std::log1p(std::exp(-std::abs(x)));
-        d_termination_(0, j) = S(1) / (S(1) + std::exp(-x)) - d;
-      }
-      losses.termination = sum / static_cast<S>(n);
-      losses.total += static_cast<S>(config_.termination_coef) * losses.termination;
-    }
-    return losses;
+    BMPC_ASSERT(shards_[0].trace.td_targets.cols() == Index{batch.horizon} * batch.size,
+                "model_forward: compute_td_targets first");
+    return model_forward(single_shard(), batch);
   }
 
   /// Step 3: ∂total/∂θ of the last model_forward into model_grads() (and
   /// termination_grads()), zeroed first.
-  void model_backward(const TrainingBatch<D, S>& batch) {
-    const int h = batch.horizon;
-    const Index b = batch.size;
-    const Index n = Index{h} * b;
-    Trace& tr = trace_;
-    const S* params = model_.model_params().data();
-    grads_.setZero();
-    termination_grads_.setZero();
-    dz_.setZero(latent_dim, (h + 1) * b);
-    dza_.resize(za_dim, n);
-
-    // Per-column weights ρ^t · coef / (H · B [· num_q]) of the cross-entropy gradients.
-    double weight = 1.0;
-    for (int t = 0; t < h; ++t) {
-      const S wr = static_cast<S>(config_.reward_coef * weight / (h * b));
-      const S wv = static_cast<S>(config_.value_coef * weight / (h * b * num_q));
-      d_reward_logits_.middleCols(t * b, b) *= wr;
-      for (int q = 0; q < num_q; ++q) d_value_logits_[q].middleCols(t * b, b) *= wv;
-      const S wc = static_cast<S>(config_.consistency_coef * weight * 2.0 / (h * b * latent_dim));
-      dz_.middleCols((t + 1) * b, b) +=
-          wc * (tr.zs.middleCols((t + 1) * b, b) - tr.true_zs.middleCols((t + 1) * b, b));
-      weight *= config_.rho;
-    }
-    model_.reward_net().backward(params + ModelType::reward_offset, tapes_.reward, d_reward_logits_,
-                                 grads_.data() + ModelType::reward_offset, dza_);
-    dz_.leftCols(n) += dza_.topRows(latent_dim);
-    dz_value_.resize(value_input_dim, n);
-    for (int q = 0; q < num_q; ++q) {
-      const Index at = ModelType::value_offset + q * Value::param_count;
-      value_train_.backward(params + at, tapes_.value[q], d_value_logits_[q], grads_.data() + at, dz_value_);
-      dz_.leftCols(n) += dz_value_.topRows(latent_dim);  // the buffer actions of [z, a] are data
-    }
-    if (model_.config().episodic) {
-      d_termination_ *= static_cast<S>(config_.termination_coef / static_cast<double>(n));
-      dz_termination_.resize(latent_dim, n);
-      model_.termination_net().backward(model_.termination_params().data(), tapes_.termination, d_termination_,
-                                        termination_grads_.data(), dz_termination_);
-      dz_.middleCols(b, n) += dz_termination_;
-    }
-    dza_step_.resize(za_dim, b);
-    for (int t = h - 1; t >= 0; --t) {
-      model_.dynamics().backward(params + ModelType::dynamics_offset, tapes_.dynamics[static_cast<std::size_t>(t)],
-                                 dz_.middleCols((t + 1) * b, b), grads_.data() + ModelType::dynamics_offset,
-                                 dza_step_);
-      dz_.middleCols(t * b, b) += dza_step_.topRows(latent_dim);
-    }
-    model_.encoder().backward(params + ModelType::encoder_offset, tapes_.encoder, dz_.leftCols(b),
-                              grads_.data() + ModelType::encoder_offset);
-  }
+  void model_backward(const TrainingBatch<D, S>& batch) { model_backward(single_shard(), batch); }
 
   /// Step 4 (docs/algorithm.md §3.3): global-norm clip of all model gradients (the
   /// termination head's included), then Adam (encoder lr × scale). Returns the norm
   /// before clipping.
   S apply_model_step() {
-    const S norm = nn::clip_grad_norm<S>({grads_, termination_grads_}, static_cast<S>(config_.grad_clip_norm));
+    nn::Arena<S>& grads = model_grads();
+    const S norm = nn::clip_grad_norm<S>({grads, termination_grads()}, static_cast<S>(config_.grad_clip_norm));
     const nn::AdamConfig base{.lr = config_.lr, .beta1 = config_.adam_beta1, .beta2 = config_.adam_beta2,
                               .eps = config_.adam_eps};
     nn::AdamConfig encoder = base;
     encoder.lr = config_.lr * config_.enc_lr_scale;
     const Index enc = Encoder::param_count;
     auto& params = model_.model_params();
-    nn::adam_step<S>(encoder, encoder_adam_, params.head(enc), grads_.head(enc));
-    nn::adam_step<S>(base, rest_adam_, params.tail(model_param_count - enc), grads_.tail(model_param_count - enc));
+    nn::adam_step<S>(encoder, encoder_adam_, params.head(enc), grads.head(enc));
+    nn::adam_step<S>(base, rest_adam_, params.tail(model_param_count - enc), grads.tail(model_param_count - enc));
     if (model_.config().episodic) {
-      nn::adam_step<S>(base, termination_adam_, model_.termination_params(), termination_grads_);
+      nn::adam_step<S>(base, termination_adam_, model_.termination_params(), termination_grads());
     }
     return norm;
   }
@@ -588,100 +486,22 @@ class Learner {
   S policy_forward(ConstRef<latent_dim> zs, const Batch<action_dim>& expert_mean, const Batch<action_dim>& expert_std,
                    const Batch<action_dim>& eps, Index batch_size, bool update_scale, int k = 0) {
     const Index n = zs.cols();
-    const Index b = batch_size;
-    BMPC_ASSERT(b > 0 && n % b == 0, "policy_forward: columns must be whole steps");
-    const int h = static_cast<int>(n / b);
+    BMPC_ASSERT(batch_size > 0 && n % batch_size == 0, "policy_forward: columns must be whole steps");
     check_size("policy_forward: expert_mean columns", n, expert_mean.cols());
     check_size("policy_forward: expert_std columns", n, expert_std.cols());
     check_size("policy_forward: eps columns", n, eps.cols());
-    PolicyState& p = state(k);
-    PolicyTrace& tr = trace_of(k);
-    const PolicyHead& head = model_.config().head(k);
-    const auto& out = model_.policy_net().forward_train(model_.policy_params(k).data(), zs, p.tape, rng_);
-    tr.pi_eps = eps;
-    tr.pi_mean.resize(action_dim, n);
-    tr.pi_log_std.resize(action_dim, n);
-    tr.pi_std.resize(action_dim, n);
-    tr.kl_per_dim.resize(action_dim, n);
-    tr.pi_action.resize(action_dim, n);
-    tr.log_prob.resize(1, n);
-    tr.log_prob_c.resize(1, n);
-    tr.scaled_entropy.resize(1, n);
-    tr.kl.resize(1, n);
-    for (Index j = 0; j < n; ++j) {
-      S lp = 0, correction = 0, kl = 0;
-      for (int i = 0; i < action_dim; ++i) {
-        const S mu = policy_head::mean(out(i, j));
-        const S log_std = head.log_std.squash(out(action_dim + i, j));
-        const S sigma = std::exp(log_std);
-        tr.pi_mean(i, j) = mu;
-        tr.pi_log_std(i, j) = log_std;
-        tr.pi_std(i, j) = sigma;
-        tr.pi_action(i, j) = policy_head::action(head.kind, out(i, j), sigma, eps(i, j));
-        if (head.kind == HeadKind::tdmpc2) correction += policy_head::tanh_correction(tr.pi_action(i, j));
-        const S d = kl_normal(mu, log_std, expert_mu(expert_mean(i, j)), expert_sigma(expert_std(i, j)));
-        tr.kl_per_dim(i, j) = d;
-        kl += d;
-        lp += policy_head::log_prob_term(eps(i, j), log_std);
-      }
-      tr.kl(0, j) = kl / static_cast<S>(action_dim);
-      tr.log_prob(0, j) = lp;
-      tr.log_prob_c(0, j) = lp + correction;
-      tr.scaled_entropy(0, j) = head.kind == HeadKind::bmpc ? scaled_entropy(lp, action_dim)
-                                                            : scaled_entropy(lp + correction, lp, action_dim);
-    }
-    if (update_scale) update_scale_from(p.scale, tr.kl.data(), b, tr.scale_step);
-    const S scale = p.scale.value();
-    const S entropy_coef = static_cast<S>(config_.entropy_coef);
-    tr.policy_per_step.assign(static_cast<std::size_t>(h), S(0));
-    S loss = 0;
-    double weight = 1.0;
-    for (int t = 0; t < h; ++t) {
-      S sum = 0;
-      for (Index j = t * b; j < (t + 1) * b; ++j) sum += tr.kl(0, j) / scale - entropy_coef * tr.scaled_entropy(0, j);
-      const S per_step = sum / static_cast<S>(b);
-      tr.policy_per_step[static_cast<std::size_t>(t)] = per_step;
-      loss += static_cast<S>(weight) * per_step;
-      weight *= config_.rho;
-    }
-    return loss / static_cast<S>(h);
+    Shard& sh = single_shard();
+    policy_columns(sh, zs, expert_mean, expert_std, eps, k);
+    PolicyTrace& tr = trace_of(sh, k);
+    if (update_scale) update_scale_from(state(k).scale, tr.kl.data(), batch_size, tr.scale_step);
+    return policy_loss(sh, batch_size, k);
   }
 
   /// Step 6, imitation: ∂(policy loss)/∂θ of the last policy_forward of policy `k` into
   /// policy_grads(k).
   void policy_backward(const Batch<action_dim>& expert_mean, const Batch<action_dim>& expert_std, Index batch_size,
                        int k = 0) {
-    PolicyState& p = state(k);
-    const PolicyTrace& tr = trace_of(k);
-    const PolicyHead& head = model_.config().head(k);
-    const auto& out = p.tape.output();
-    const Index n = out.cols();
-    const Index b = batch_size;
-    const int h = static_cast<int>(n / b);
-    const S scale = p.scale.value();
-    const S entropy_coef = static_cast<S>(config_.entropy_coef);
-    p.d_out.resize(2 * action_dim, n);
-    double weight = 1.0;
-    for (int t = 0; t < h; ++t) {
-      const S w = static_cast<S>(weight / (h * b));
-      const S d_kl = w / (static_cast<S>(action_dim) * scale);  // ∂loss/∂KL_i
-      const S d_entropy = -entropy_coef * w;                    // ∂loss/∂scaled_entropy
-      for (Index j = t * b; j < (t + 1) * b; ++j) {
-        for (int i = 0; i < action_dim; ++i) {
-          const S mu = tr.pi_mean(i, j);
-          const S sigma_e = expert_sigma(expert_std(i, j));
-          const S d_mu = d_kl * kl_normal_grad_mu(mu, expert_mu(expert_mean(i, j)), sigma_e);
-          S d_mu_raw = d_mu * policy_head::mean_derivative(mu);
-          S d_log_std = d_kl * kl_normal_grad_log_std(tr.pi_log_std(i, j), sigma_e);
-          entropy_gradient(head.kind, tr, j, i, d_entropy, d_mu_raw, d_log_std);
-          p.d_out(i, j) = d_mu_raw;
-          p.d_out(action_dim + i, j) = d_log_std * head.log_std.squash_derivative(out(action_dim + i, j));
-        }
-      }
-      weight *= config_.rho;
-    }
-    p.grads.setZero();
-    model_.policy_net().backward(model_.policy_params(k).data(), p.tape, p.d_out, p.grads.data());
+    policy_backward(single_shard(), expert_mean, expert_std, batch_size, k);
   }
 
   /// \brief Step 5, max-Q (docs/recipes.md §3.4): the loss of policy `k` on latents `zs`
@@ -696,68 +516,13 @@ class Learner {
     requires(q_value)
   {
     const Index n = zs.cols();
-    const Index b = batch_size;
-    BMPC_ASSERT(b > 0 && n % b == 0, "q_policy_forward: columns must be whole steps");
-    const int steps = static_cast<int>(n / b);
+    BMPC_ASSERT(batch_size > 0 && n % batch_size == 0, "q_policy_forward: columns must be whole steps");
     check_size("q_policy_forward: eps columns", n, eps.cols());
-    PolicyState& p = state(k);
-    PolicyTrace& tr = trace_of(k);
-    const PolicyHead& head = model_.config().head(k);
-    const auto& out = model_.policy_net().forward_train(model_.policy_params(k).data(), zs, p.tape, rng_);
-    tr.pi_eps = eps;
-    tr.pi_mean.resize(action_dim, n);
-    tr.pi_log_std.resize(action_dim, n);
-    tr.pi_std.resize(action_dim, n);
-    tr.pi_action.resize(action_dim, n);
-    tr.pi_u.resize(action_dim, n);
-    tr.log_prob.resize(1, n);
-    tr.log_prob_c.resize(1, n);
-    tr.scaled_entropy.resize(1, n);
-    for (Index j = 0; j < n; ++j) {
-      S lp = 0, correction = 0;
-      for (int i = 0; i < action_dim; ++i) {
-        const S log_std = head.log_std.squash(out(action_dim + i, j));
-        const S sigma = std::exp(log_std);
-        tr.pi_mean(i, j) = policy_head::mean(out(i, j));
-        tr.pi_log_std(i, j) = log_std;
-        tr.pi_std(i, j) = sigma;
-        tr.pi_u(i, j) = out(i, j) + sigma * eps(i, j);
-        tr.pi_action(i, j) = policy_head::action(head.kind, out(i, j), sigma, eps(i, j));
-        if (head.kind == HeadKind::tdmpc2) correction += policy_head::tanh_correction(tr.pi_action(i, j));
-        lp += policy_head::log_prob_term(eps(i, j), log_std);
-      }
-      tr.log_prob(0, j) = lp;
-      tr.log_prob_c(0, j) = lp + correction;
-      tr.scaled_entropy(0, j) = head.kind == HeadKind::bmpc ? scaled_entropy(lp, action_dim)
-                                                            : scaled_entropy(lp + correction, lp, action_dim);
-    }
-    // Q at (z_t, a_t) of the pair, in training mode, post-step parameters.
-    tr.pair = pair != nullptr ? *pair : draw_pair(num_q, rng_);
-    q_input_.resize(value_input_dim, n);
-    q_input_.topRows(latent_dim) = zs;
-    q_input_.bottomRows(action_dim) = tr.pi_action;
-    tr.q.setZero(1, n);
-    q_members_.resize(2, n);
-    for (int m = 0; m < 2; ++m) {
-      const auto& logits = value_train_.forward_train(model_.value_params(tr.pair[m]), q_input_, q_tapes_[m], rng_);
-      model_.two_hot().decode_batch(logits, q_members_.row(m));
-    }
-    tr.q = S(0.5) * (q_members_.row(0) + q_members_.row(1));
-    if (update_scale) update_scale_from(p.scale, tr.q.data(), b, tr.scale_step);
-    const S scale = p.scale.value();
-    const S entropy_coef = static_cast<S>(config_.entropy_coef);
-    tr.policy_per_step.assign(static_cast<std::size_t>(steps), S(0));
-    S loss = 0;
-    double weight = 1.0;
-    for (int t = 0; t < steps; ++t) {
-      S sum = 0;
-      for (Index j = t * b; j < (t + 1) * b; ++j) sum += -(entropy_coef * tr.scaled_entropy(0, j) + tr.q(0, j) / scale);
-      const S per_step = sum / static_cast<S>(b);
-      tr.policy_per_step[static_cast<std::size_t>(t)] = per_step;
-      loss += static_cast<S>(weight) * per_step;
-      weight *= config_.rho;
-    }
-    return loss / static_cast<S>(steps);
+    Shard& sh = single_shard();
+    q_policy_columns(sh, zs, eps, pair != nullptr ? *pair : draw_pair(num_q, rng_), k);
+    PolicyTrace& tr = trace_of(sh, k);
+    if (update_scale) update_scale_from(state(k).scale, tr.q.data(), batch_size, tr.scale_step);
+    return q_policy_loss(sh, batch_size, k);
   }
 
   /// Step 6, max-Q: ∂(policy loss)/∂θ of the last q_policy_forward of policy `k` into
@@ -766,75 +531,17 @@ class Learner {
   void q_policy_backward(Index batch_size, int k = 0)
     requires(q_value)
   {
-    PolicyState& p = state(k);
-    const PolicyTrace& tr = trace_of(k);
-    const PolicyHead& head = model_.config().head(k);
-    const auto& out = p.tape.output();
-    const Index n = out.cols();
-    const Index b = batch_size;
-    const int steps = static_cast<int>(n / b);
-    const S scale = p.scale.value();
-    const S entropy_coef = static_cast<S>(config_.entropy_coef);
-    // ∂loss/∂Q_t of each column, halved for each member of the pair.
-    d_q_logits_.resize(num_bins, n);
-    d_q_input_.setZero(value_input_dim, n);
-    q_scratch_grads_.resize(Value::param_count);
-    d_q_member_.resize(value_input_dim, n);
-    for (int m = 0; m < 2; ++m) {
-      const auto& logits = q_tapes_[m].output();
-      double weight = 1.0;
-      for (int t = 0; t < steps; ++t) {
-        const S d_q = -static_cast<S>(weight / (steps * b)) / scale;
-        for (Index j = t * b; j < (t + 1) * b; ++j) {
-          auto g = d_q_logits_.col(j);
-          model_.two_hot().decode_gradient(logits.col(j), g);
-          g *= S(0.5) * d_q;
-        }
-        weight *= config_.rho;
-      }
-      q_scratch_grads_.setZero();  // the detached view: parameter gradients are discarded
-      value_train_.backward(model_.value_params(tr.pair[m]), q_tapes_[m], d_q_logits_, q_scratch_grads_.data(),
-                            d_q_member_);
-      d_q_input_ += d_q_member_;
-    }
-    p.d_out.resize(2 * action_dim, n);
-    double weight = 1.0;
-    for (int t = 0; t < steps; ++t) {
-      const S d_entropy = -entropy_coef * static_cast<S>(weight / (steps * b));  // ∂loss/∂scaled_entropy
-      for (Index j = t * b; j < (t + 1) * b; ++j) {
-        for (int i = 0; i < action_dim; ++i) {
-          const S da = d_q_input_(latent_dim + i, j);
-          const S a = tr.pi_action(i, j), sigma = tr.pi_std(i, j), eps_i = tr.pi_eps(i, j);
-          S d_mu_raw = 0, d_log_std = 0;
-          if (head.kind == HeadKind::tdmpc2) {
-            const S du = da * (S(1) - a * a);  // a = tanh(u), u = μ_raw + σ ε
-            d_mu_raw = du;
-            d_log_std = du * sigma * eps_i;
-          } else {
-            const S m = tr.pi_mean(i, j), pre = m + sigma * eps_i;
-            const S inside = pre >= S(-1) && pre <= S(1) ? S(1) : S(0);  // the clamp's gradient
-            d_mu_raw = da * inside * policy_head::mean_derivative(m);
-            d_log_std = da * inside * sigma * eps_i;
-          }
-          entropy_gradient(head.kind, tr, j, i, d_entropy, d_mu_raw, d_log_std);
-          p.d_out(i, j) = d_mu_raw;
-          p.d_out(action_dim + i, j) = d_log_std * head.log_std.squash_derivative(out(action_dim + i, j));
-        }
-      }
-      weight *= config_.rho;
-    }
-    p.grads.setZero();
-    model_.policy_net().backward(model_.policy_params(k).data(), p.tape, p.d_out, p.grads.data());
+    q_policy_backward(single_shard(), batch_size, k);
   }
 
   /// Step 7: clip policy `k`'s gradient and take its Adam step (eps 1e-5). Returns the
   /// norm before clipping.
   S apply_policy_step(int k = 0) {
-    PolicyState& p = state(k);
-    const S norm = nn::clip_grad_norm<S>({p.grads}, static_cast<S>(config_.pi_grad_clip_norm));
+    nn::Arena<S>& grads = policy_grads(k);
+    const S norm = nn::clip_grad_norm<S>({grads}, static_cast<S>(config_.pi_grad_clip_norm));
     nn::adam_step<S>(nn::AdamConfig{.lr = config_.pi_lr, .beta1 = config_.adam_beta1, .beta2 = config_.adam_beta2,
                                     .eps = config_.pi_adam_eps},
-                     p.adam, model_.policy_params(k), p.grads);
+                     state(k).adam, model_.policy_params(k), grads);
     return norm;
   }
 
@@ -908,18 +615,590 @@ class Learner {
     typename Termination::Tape termination;
   };
 
-  // One policy's training state.
+  // One policy's optimiser and running scale.
   struct PolicyState {
-    nn::Arena<S> grads;
     nn::AdamState<S> adam;
     RunningScale<S> scale;
+  };
+
+  // What one shard computes of a policy step.
+  struct ShardPolicy {
     typename Policy::Tape tape;
     Batch<2 * D.action> d_out;
+    nn::Arena<S> grads;
+  };
+
+  // One shard of an update: its sequences, its gradients and everything computed on its
+  // columns (shard 0 alone serves a one-thread update and the public step functions).
+  struct Shard {
+    Index first = 0, size = 0;   // the sequences [first, first + size) of the batch
+    S weight = 1;                // size / batch size
+    TrainingBatch<D, S> batch;   // those sequences (several shards)
+    Batch<action_dim> td_eps, policy_eps;  // their columns of the update's noise (several shards)
+    Rng own_rng;                 // dropout with several shards
+    Rng* rng = nullptr;          // dropout: the learner's generator with one shard
+    ModelLosses<S> losses;
+    S policy_loss = 0;
+    nn::Arena<S> grads, termination_grads;
+    std::array<ShardPolicy, num_policies> policy;
+    Trace trace;
+    PolicyTrace policy_b_trace;
+    Tapes tapes;
+    Workspace ws;
+    Batch<action_dim> rollout_a;
+    Batch<latent_dim> rollout_z, dz, dz_termination;
+    Batch<value_input_dim> dz_value, q_input, d_q_input, d_q_member;
+    Batch<za_dim> dza, dza_step;
+    Batch<num_bins> d_reward_logits, d_q_logits;
+    std::array<Batch<num_bins>, num_q> d_value_logits;
+    std::array<typename Value::Tape, 2> q_tapes;
+    Eigen::Matrix<S, 2, Eigen::Dynamic> q_members;
+    nn::Arena<S> q_scratch_grads;
+    Batch<1> done, d_termination;
   };
 
   PolicyState& state(int k) noexcept { return policies_[static_cast<std::size_t>(k)]; }
   const PolicyState& state(int k) const noexcept { return policies_[static_cast<std::size_t>(k)]; }
-  PolicyTrace& trace_of(int k) noexcept { return k == 0 ? static_cast<PolicyTrace&>(trace_) : policy_b_trace_; }
+  static PolicyTrace& trace_of(Shard& sh, int k) noexcept {
+    return k == 0 ? static_cast<PolicyTrace&>(sh.trace) : sh.policy_b_trace;
+  }
+  static const PolicyTrace& trace_of(const Shard& sh, int k) noexcept {
+    return k == 0 ? static_cast<const PolicyTrace&>(sh.trace) : sh.policy_b_trace;
+  }
+
+  // ------------------------------------------------ the steps on one shard's columns
+
+  // Step 1 on `sh` (see the public compute_td_targets): `eps` holds the policy noise of
+  // every imagined step, step k in columns [k · n, (k + 1) · n).
+  void compute_td_targets(Shard& sh, const TrainingBatch<D, S>& batch, const Batch<action_dim>& eps, MemberPair pair) {
+    const Index b = batch.size;
+    const Index n = Index{batch.horizon} * b;
+    Trace& tr = sh.trace;
+    if (sh.ws.capacity < (batch.horizon + 1) * b) sh.ws = model_.make_workspace((batch.horizon + 1) * b);
+    Workspace& ws = sh.ws;
+    tr.true_zs.resize(latent_dim, (batch.horizon + 1) * b);
+    model_.encode(batch.obs, tr.true_zs, ws);
+
+    const PolicyHead& head = model_.config().policy;
+    tr.td_policy_mean.resize(action_dim, n);
+    tr.td_policy_std.resize(action_dim, n);
+    tr.td_action.resize(action_dim, n);
+    tr.td_reward.resize(1, n);
+    tr.td_alive.setOnes(1, n);
+    tr.td_target_value.resize(1, n);
+    tr.td_target_members.resize(num_q, n);
+    for (auto& logits : tr.td_target_logits) logits.resize(num_bins, n);
+    nn::BatchRef<S, action_dim> mean_ref(tr.td_policy_mean), std_ref(tr.td_policy_std);
+    const S gamma = static_cast<S>(model_.discount());
+    tr.td_pair = pair;
+
+    if constexpr (q_value) {
+      // Q-iteration (3a): bootstrap from the next observation's encoding and the observed reward.
+      const auto z_next = tr.true_zs.middleCols(b, n);
+      model_.sample_policy(z_next, eps.leftCols(n), head.kind, head.log_std, tr.td_action, ws, &mean_ref, &std_ref, 0);
+      const Reduce reduce = config_.value_target == ValueTarget::q_min ? Reduce::minimum : Reduce::average;
+      model_.ensemble_value(target_value_.data(), model_.concat(z_next, tr.td_action, ws), tr.td_target_value, ws,
+                            tr.td_pair, reduce, &tr.td_target_logits, &tr.td_target_members);
+      tr.td_reward = batch.reward;
+      if (model_.config().episodic) tr.td_alive = (S(1) - batch.terminated.array()).matrix();
+      tr.td_targets = (tr.td_reward.array() + gamma * tr.td_alive.array() * tr.td_target_value.array()).matrix();
+    } else {
+      // Model-based (3b): an imagined rollout through policy A, the learned reward and dynamics.
+      tr.td_next_z.resize(latent_dim, n);
+      tr.td_targets.setZero(1, n);
+      sh.rollout_z = tr.true_zs.leftCols(n);
+      sh.rollout_a.resize(action_dim, n);
+      sh.done.resize(1, n);
+      double discount = 1.0;
+      for (int k = 0; k < config_.td_horizon; ++k) {
+        model_.sample_policy(sh.rollout_z, eps.middleCols(k * n, n), head.kind, head.log_std, sh.rollout_a, ws,
+                             k == 0 ? &mean_ref : nullptr, k == 0 ? &std_ref : nullptr, 0);
+        model_.reward(sh.rollout_z, sh.rollout_a, tr.td_reward, ws);
+        if (k == 0) {
+          tr.td_action = sh.rollout_a;
+          tr.td_reward_logits = ws.logits.leftCols(n);
+        }
+        if (model_.config().episodic) tr.td_reward.array() *= tr.td_alive.array();
+        tr.td_targets += static_cast<S>(discount) * tr.td_reward;
+        model_.next(sh.rollout_z, sh.rollout_a, tr.td_next_z, ws);
+        sh.rollout_z = tr.td_next_z;
+        if (model_.config().episodic) {
+          // After a predicted termination of the imagined transition nothing more counts.
+          model_.termination(sh.rollout_z, sh.done, ws);
+          tr.td_alive.array() *= S(1) - sh.done.array();
+        }
+        discount *= model_.discount();
+      }
+      model_.ensemble_value(target_value_.data(), sh.rollout_z, tr.td_target_value, ws, tr.td_pair, Reduce::average,
+                            &tr.td_target_logits, &tr.td_target_members);
+      if (model_.config().episodic) tr.td_target_value.array() *= tr.td_alive.array();
+      tr.td_targets += static_cast<S>(discount) * tr.td_target_value;
+    }
+  }
+
+  // Step 2 on `sh`.
+  ModelLosses<S> model_forward(Shard& sh, const TrainingBatch<D, S>& batch) {
+    const int h = batch.horizon;
+    const Index b = batch.size;
+    const Index n = Index{h} * b;
+    Trace& tr = sh.trace;
+    Tapes& tapes = sh.tapes;
+    Rng& rng = *sh.rng;
+    const S* params = model_.model_params().data();
+    tr.zs.resize(latent_dim, (h + 1) * b);
+    tr.za.resize(za_dim, n);
+    tapes.dynamics.resize(static_cast<std::size_t>(h));
+    tr.zs.leftCols(b) = model_.encoder().forward_train(params + ModelType::encoder_offset, batch.obs.leftCols(b),
+                                                        tapes.encoder, rng);
+    for (int t = 0; t < h; ++t) {
+      tr.za.middleCols(t * b, b).topRows(latent_dim) = tr.zs.middleCols(t * b, b);
+      tr.za.middleCols(t * b, b).bottomRows(action_dim) = batch.action.middleCols(t * b, b);
+      tr.zs.middleCols((t + 1) * b, b) =
+          model_.dynamics().forward_train(params + ModelType::dynamics_offset, tr.za.middleCols(t * b, b),
+                                          tapes.dynamics[static_cast<std::size_t>(t)], rng);
+    }
+    const auto& reward_logits =
+        model_.reward_net().forward_train(params + ModelType::reward_offset, tr.za, tapes.reward, rng);
+    for (int q = 0; q < num_q; ++q) {
+      if constexpr (q_value) {
+        value_train_.forward_train(model_.value_params(q), tr.za, tapes.value[q], rng);
+      } else {
+        value_train_.forward_train(model_.value_params(q), tr.zs.leftCols(n), tapes.value[q], rng);
+      }
+    }
+
+    const TwoHot<num_bins>& two_hot = model_.two_hot();
+    ModelLosses<S> losses;
+    tr.consistency_per_step.assign(static_cast<std::size_t>(h), S(0));
+    tr.reward_ce.resize(1, n);
+    tr.value_ce.resize(num_q, n);
+    sh.d_reward_logits.resize(num_bins, n);
+    for (int q = 0; q < num_q; ++q) sh.d_value_logits[q].resize(num_bins, n);
+    double weight = 1.0;
+    for (int t = 0; t < h; ++t) {
+      const S consistency =
+          (tr.zs.middleCols((t + 1) * b, b) - tr.true_zs.middleCols((t + 1) * b, b)).squaredNorm() /
+          static_cast<S>(latent_dim * b);
+      tr.consistency_per_step[static_cast<std::size_t>(t)] = consistency;
+      S reward_sum = 0, value_sum = 0;
+      for (Index j = t * b; j < (t + 1) * b; ++j) {
+        auto grad = sh.d_reward_logits.col(j);
+        tr.reward_ce(0, j) = two_hot.cross_entropy(reward_logits.col(j), batch.reward(0, j), &grad);
+        reward_sum += tr.reward_ce(0, j);
+        for (int q = 0; q < num_q; ++q) {
+          auto vgrad = sh.d_value_logits[q].col(j);
+          tr.value_ce(q, j) = two_hot.cross_entropy(tapes.value[q].output().col(j), tr.td_targets(0, j), &vgrad);
+          value_sum += tr.value_ce(q, j);
+        }
+      }
+      const S w = static_cast<S>(weight);
+      losses.consistency += w * consistency;
+      losses.reward += w * reward_sum / static_cast<S>(b);
+      losses.value += w * value_sum / static_cast<S>(b * num_q);
+      weight *= config_.rho;
+    }
+    losses.consistency /= static_cast<S>(h);
+    losses.reward /= static_cast<S>(h);
+    losses.value /= static_cast<S>(h);
+    losses.total = static_cast<S>(config_.consistency_coef) * losses.consistency +
+                   static_cast<S>(config_.reward_coef) * losses.reward +
+                   static_cast<S>(config_.value_coef) * losses.value;
+    if (model_.config().episodic) {
+      // Binary cross-entropy with logits of the head at z_1..z_H against d_0..d_{H-1},
+      // averaged over H · B, no ρ weights (docs/algorithm.md §8).
+      tr.termination_logits = model_.termination_net().forward_train(
+          model_.termination_params().data(), tr.zs.middleCols(b, n), tapes.termination, rng);
+      sh.d_termination.resize(1, n);
+      S sum = 0;
+      for (Index j = 0; j < n; ++j) {
+        const S x = tr.termination_logits(0, j), d = batch.terminated(0, j);
+        sum += std::max(x, S(0)) - x * d + std::log1p(std::exp(-std::abs(x)));
+        sh.d_termination(0, j) = S(1) / (S(1) + std::exp(-x)) - d;
+      }
+      losses.termination = sum / static_cast<S>(n);
+      losses.total += static_cast<S>(config_.termination_coef) * losses.termination;
+    }
+    return losses;
+  }
+
+  // Step 3 on `sh`: into its gradient arenas.
+  void model_backward(Shard& sh, const TrainingBatch<D, S>& batch) {
+    const int h = batch.horizon;
+    const Index b = batch.size;
+    const Index n = Index{h} * b;
+    Trace& tr = sh.trace;
+    Tapes& tapes = sh.tapes;
+    const S* params = model_.model_params().data();
+    S* grads = sh.grads.data();
+    sh.grads.setZero();
+    sh.termination_grads.setZero();
+    sh.dz.setZero(latent_dim, (h + 1) * b);
+    sh.dza.resize(za_dim, n);
+
+    // Per-column weights ρ^t · coef / (H · B [· num_q]) of the cross-entropy gradients.
+    double weight = 1.0;
+    for (int t = 0; t < h; ++t) {
+      const S wr = static_cast<S>(config_.reward_coef * weight / (h * b));
+      const S wv = static_cast<S>(config_.value_coef * weight / (h * b * num_q));
+      sh.d_reward_logits.middleCols(t * b, b) *= wr;
+      for (int q = 0; q < num_q; ++q) sh.d_value_logits[q].middleCols(t * b, b) *= wv;
+      const S wc = static_cast<S>(config_.consistency_coef * weight * 2.0 / (h * b * latent_dim));
+      sh.dz.middleCols((t + 1) * b, b) +=
+          wc * (tr.zs.middleCols((t + 1) * b, b) - tr.true_zs.middleCols((t + 1) * b, b));
+      weight *= config_.rho;
+    }
+    model_.reward_net().backward(params + ModelType::reward_offset, tapes.reward, sh.d_reward_logits,
+                                 grads + ModelType::reward_offset, sh.dza);
+    sh.dz.leftCols(n) += sh.dza.topRows(latent_dim);
+    sh.dz_value.resize(value_input_dim, n);
+    for (int q = 0; q < num_q; ++q) {
+      const Index at = ModelType::value_offset + q * Value::param_count;
+      value_train_.backward(params + at, tapes.value[q], sh.d_value_logits[q], grads + at, sh.dz_value);
+      sh.dz.leftCols(n) += sh.dz_value.topRows(latent_dim);  // the buffer actions of [z, a] are data
+    }
+    if (model_.config().episodic) {
+      sh.d_termination *= static_cast<S>(config_.termination_coef / static_cast<double>(n));
+      sh.dz_termination.resize(latent_dim, n);
+      model_.termination_net().backward(model_.termination_params().data(), tapes.termination, sh.d_termination,
+                                        sh.termination_grads.data(), sh.dz_termination);
+      sh.dz.middleCols(b, n) += sh.dz_termination;
+    }
+    sh.dza_step.resize(za_dim, b);
+    for (int t = h - 1; t >= 0; --t) {
+      model_.dynamics().backward(params + ModelType::dynamics_offset, tapes.dynamics[static_cast<std::size_t>(t)],
+                                 sh.dz.middleCols((t + 1) * b, b), grads + ModelType::dynamics_offset, sh.dza_step);
+      sh.dz.middleCols(t * b, b) += sh.dza_step.topRows(latent_dim);
+    }
+    model_.encoder().backward(params + ModelType::encoder_offset, tapes.encoder, sh.dz.leftCols(b),
+                              grads + ModelType::encoder_offset);
+  }
+
+  // Step 5 of imitation on `sh`, up to the running scale: the policy's outputs and every
+  // column's KL, log-probability and scaled entropy.
+  void policy_columns(Shard& sh, ConstRef<latent_dim> zs, const Batch<action_dim>& expert_mean,
+                      const Batch<action_dim>& expert_std, const Batch<action_dim>& eps, int k) {
+    const Index n = zs.cols();
+    PolicyTrace& tr = trace_of(sh, k);
+    const PolicyHead& head = model_.config().head(k);
+    const auto& out = model_.policy_net().forward_train(model_.policy_params(k).data(), zs, sh.policy[k].tape, *sh.rng);
+    tr.pi_eps = eps;
+    tr.pi_mean.resize(action_dim, n);
+    tr.pi_log_std.resize(action_dim, n);
+    tr.pi_std.resize(action_dim, n);
+    tr.kl_per_dim.resize(action_dim, n);
+    tr.pi_action.resize(action_dim, n);
+    tr.log_prob.resize(1, n);
+    tr.log_prob_c.resize(1, n);
+    tr.scaled_entropy.resize(1, n);
+    tr.kl.resize(1, n);
+    for (Index j = 0; j < n; ++j) {
+      S lp = 0, correction = 0, kl = 0;
+      for (int i = 0; i < action_dim; ++i) {
+        const S mu = policy_head::mean(out(i, j));
+        const S log_std = head.log_std.squash(out(action_dim + i, j));
+        const S sigma = std::exp(log_std);
+        tr.pi_mean(i, j) = mu;
+        tr.pi_log_std(i, j) = log_std;
+        tr.pi_std(i, j) = sigma;
+        tr.pi_action(i, j) = policy_head::action(head.kind, out(i, j), sigma, eps(i, j));
+        if (head.kind == HeadKind::tdmpc2) correction += policy_head::tanh_correction(tr.pi_action(i, j));
+        const S d = kl_normal(mu, log_std, expert_mu(expert_mean(i, j)), expert_sigma(expert_std(i, j)));
+        tr.kl_per_dim(i, j) = d;
+        kl += d;
+        lp += policy_head::log_prob_term(eps(i, j), log_std);
+      }
+      tr.kl(0, j) = kl / static_cast<S>(action_dim);
+      tr.log_prob(0, j) = lp;
+      tr.log_prob_c(0, j) = lp + correction;
+      tr.scaled_entropy(0, j) = head.kind == HeadKind::bmpc ? scaled_entropy(lp, action_dim)
+                                                            : scaled_entropy(lp + correction, lp, action_dim);
+    }
+  }
+
+  // Step 5 of imitation on `sh`, after the running scale: the loss of its columns.
+  S policy_loss(Shard& sh, Index b, int k) {
+    PolicyTrace& tr = trace_of(sh, k);
+    const int h = static_cast<int>(tr.kl.cols() / b);
+    const S scale = state(k).scale.value();
+    const S entropy_coef = static_cast<S>(config_.entropy_coef);
+    tr.policy_per_step.assign(static_cast<std::size_t>(h), S(0));
+    S loss = 0;
+    double weight = 1.0;
+    for (int t = 0; t < h; ++t) {
+      S sum = 0;
+      for (Index j = t * b; j < (t + 1) * b; ++j) sum += tr.kl(0, j) / scale - entropy_coef * tr.scaled_entropy(0, j);
+      const S per_step = sum / static_cast<S>(b);
+      tr.policy_per_step[static_cast<std::size_t>(t)] = per_step;
+      loss += static_cast<S>(weight) * per_step;
+      weight *= config_.rho;
+    }
+    return loss / static_cast<S>(h);
+  }
+
+  // Step 6 of imitation on `sh`.
+  void policy_backward(Shard& sh, const Batch<action_dim>& expert_mean, const Batch<action_dim>& expert_std,
+                       Index batch_size, int k) {
+    ShardPolicy& p = sh.policy[k];
+    const PolicyTrace& tr = trace_of(sh, k);
+    const PolicyHead& head = model_.config().head(k);
+    const auto& out = p.tape.output();
+    const Index n = out.cols();
+    const Index b = batch_size;
+    const int h = static_cast<int>(n / b);
+    const S scale = state(k).scale.value();
+    const S entropy_coef = static_cast<S>(config_.entropy_coef);
+    p.d_out.resize(2 * action_dim, n);
+    double weight = 1.0;
+    for (int t = 0; t < h; ++t) {
+      const S w = static_cast<S>(weight / (h * b));
+      const S d_kl = w / (static_cast<S>(action_dim) * scale);  // ∂loss/∂KL_i
+      const S d_entropy = -entropy_coef * w;                    // ∂loss/∂scaled_entropy
+      for (Index j = t * b; j < (t + 1) * b; ++j) {
+        for (int i = 0; i < action_dim; ++i) {
+          const S mu = tr.pi_mean(i, j);
+          const S sigma_e = expert_sigma(expert_std(i, j));
+          const S d_mu = d_kl * kl_normal_grad_mu(mu, expert_mu(expert_mean(i, j)), sigma_e);
+          S d_mu_raw = d_mu * policy_head::mean_derivative(mu);
+          S d_log_std = d_kl * kl_normal_grad_log_std(tr.pi_log_std(i, j), sigma_e);
+          entropy_gradient(head.kind, tr, j, i, d_entropy, d_mu_raw, d_log_std);
+          p.d_out(i, j) = d_mu_raw;
+          p.d_out(action_dim + i, j) = d_log_std * head.log_std.squash_derivative(out(action_dim + i, j));
+        }
+      }
+      weight *= config_.rho;
+    }
+    p.grads.setZero();
+    model_.policy_net().backward(model_.policy_params(k).data(), p.tape, p.d_out, p.grads.data());
+  }
+
+  // Step 5 of max-Q on `sh`, up to the running scale: the policy's samples and the
+  // pair's Q at each column.
+  void q_policy_columns(Shard& sh, ConstRef<latent_dim> zs, const Batch<action_dim>& eps, MemberPair pair, int k)
+    requires(q_value)
+  {
+    const Index n = zs.cols();
+    PolicyTrace& tr = trace_of(sh, k);
+    const PolicyHead& head = model_.config().head(k);
+    const auto& out = model_.policy_net().forward_train(model_.policy_params(k).data(), zs, sh.policy[k].tape, *sh.rng);
+    tr.pi_eps = eps;
+    tr.pi_mean.resize(action_dim, n);
+    tr.pi_log_std.resize(action_dim, n);
+    tr.pi_std.resize(action_dim, n);
+    tr.pi_action.resize(action_dim, n);
+    tr.pi_u.resize(action_dim, n);
+    tr.log_prob.resize(1, n);
+    tr.log_prob_c.resize(1, n);
+    tr.scaled_entropy.resize(1, n);
+    for (Index j = 0; j < n; ++j) {
+      S lp = 0, correction = 0;
+      for (int i = 0; i < action_dim; ++i) {
+        const S log_std = head.log_std.squash(out(action_dim + i, j));
+        const S sigma = std::exp(log_std);
+        tr.pi_mean(i, j) = policy_head::mean(out(i, j));
+        tr.pi_log_std(i, j) = log_std;
+        tr.pi_std(i, j) = sigma;
+        tr.pi_u(i, j) = out(i, j) + sigma * eps(i, j);
+        tr.pi_action(i, j) = policy_head::action(head.kind, out(i, j), sigma, eps(i, j));
+        if (head.kind == HeadKind::tdmpc2) correction += policy_head::tanh_correction(tr.pi_action(i, j));
+        lp += policy_head::log_prob_term(eps(i, j), log_std);
+      }
+      tr.log_prob(0, j) = lp;
+      tr.log_prob_c(0, j) = lp + correction;
+      tr.scaled_entropy(0, j) = head.kind == HeadKind::bmpc ? scaled_entropy(lp, action_dim)
+                                                            : scaled_entropy(lp + correction, lp, action_dim);
+    }
+    // Q at (z_t, a_t) of the pair, in training mode, post-step parameters.
+    tr.pair = pair;
+    sh.q_input.resize(value_input_dim, n);
+    sh.q_input.topRows(latent_dim) = zs;
+    sh.q_input.bottomRows(action_dim) = tr.pi_action;
+    tr.q.setZero(1, n);
+    sh.q_members.resize(2, n);
+    for (int m = 0; m < 2; ++m) {
+      const auto& logits =
+          value_train_.forward_train(model_.value_params(tr.pair[m]), sh.q_input, sh.q_tapes[m], *sh.rng);
+      model_.two_hot().decode_batch(logits, sh.q_members.row(m));
+    }
+    tr.q = S(0.5) * (sh.q_members.row(0) + sh.q_members.row(1));
+  }
+
+  // Step 5 of max-Q on `sh`, after the running scale: the loss of its columns.
+  S q_policy_loss(Shard& sh, Index b, int k)
+    requires(q_value)
+  {
+    PolicyTrace& tr = trace_of(sh, k);
+    const int steps = static_cast<int>(tr.q.cols() / b);
+    const S scale = state(k).scale.value();
+    const S entropy_coef = static_cast<S>(config_.entropy_coef);
+    tr.policy_per_step.assign(static_cast<std::size_t>(steps), S(0));
+    S loss = 0;
+    double weight = 1.0;
+    for (int t = 0; t < steps; ++t) {
+      S sum = 0;
+      for (Index j = t * b; j < (t + 1) * b; ++j) sum += -(entropy_coef * tr.scaled_entropy(0, j) + tr.q(0, j) / scale);
+      const S per_step = sum / static_cast<S>(b);
+      tr.policy_per_step[static_cast<std::size_t>(t)] = per_step;
+      loss += static_cast<S>(weight) * per_step;
+      weight *= config_.rho;
+    }
+    return loss / static_cast<S>(steps);
+  }
+
+  // Step 6 of max-Q on `sh`.
+  void q_policy_backward(Shard& sh, Index batch_size, int k)
+    requires(q_value)
+  {
+    ShardPolicy& p = sh.policy[k];
+    const PolicyTrace& tr = trace_of(sh, k);
+    const PolicyHead& head = model_.config().head(k);
+    const auto& out = p.tape.output();
+    const Index n = out.cols();
+    const Index b = batch_size;
+    const int steps = static_cast<int>(n / b);
+    const S scale = state(k).scale.value();
+    const S entropy_coef = static_cast<S>(config_.entropy_coef);
+    // ∂loss/∂Q_t of each column, halved for each member of the pair.
+    sh.d_q_logits.resize(num_bins, n);
+    sh.d_q_input.setZero(value_input_dim, n);
+    sh.q_scratch_grads.resize(Value::param_count);
+    sh.d_q_member.resize(value_input_dim, n);
+    for (int m = 0; m < 2; ++m) {
+      const auto& logits = sh.q_tapes[m].output();
+      double weight = 1.0;
+      for (int t = 0; t < steps; ++t) {
+        const S d_q = -static_cast<S>(weight / (steps * b)) / scale;
+        for (Index j = t * b; j < (t + 1) * b; ++j) {
+          auto g = sh.d_q_logits.col(j);
+          model_.two_hot().decode_gradient(logits.col(j), g);
+          g *= S(0.5) * d_q;
+        }
+        weight *= config_.rho;
+      }
+      sh.q_scratch_grads.setZero();  // the detached view: parameter gradients are discarded
+      value_train_.backward(model_.value_params(tr.pair[m]), sh.q_tapes[m], sh.d_q_logits, sh.q_scratch_grads.data(),
+                            sh.d_q_member);
+      sh.d_q_input += sh.d_q_member;
+    }
+    p.d_out.resize(2 * action_dim, n);
+    double weight = 1.0;
+    for (int t = 0; t < steps; ++t) {
+      const S d_entropy = -entropy_coef * static_cast<S>(weight / (steps * b));  // ∂loss/∂scaled_entropy
+      for (Index j = t * b; j < (t + 1) * b; ++j) {
+        for (int i = 0; i < action_dim; ++i) {
+          const S da = sh.d_q_input(latent_dim + i, j);
+          const S a = tr.pi_action(i, j), sigma = tr.pi_std(i, j), eps_i = tr.pi_eps(i, j);
+          S d_mu_raw = 0, d_log_std = 0;
+          if (head.kind == HeadKind::tdmpc2) {
+            const S du = da * (S(1) - a * a);  // a = tanh(u), u = μ_raw + σ ε
+            d_mu_raw = du;
+            d_log_std = du * sigma * eps_i;
+          } else {
+            const S m = tr.pi_mean(i, j), pre = m + sigma * eps_i;
+            const S inside = pre >= S(-1) && pre <= S(1) ? S(1) : S(0);  // the clamp's gradient
+            d_mu_raw = da * inside * policy_head::mean_derivative(m);
+            d_log_std = da * inside * sigma * eps_i;
+          }
+          entropy_gradient(head.kind, tr, j, i, d_entropy, d_mu_raw, d_log_std);
+          p.d_out(i, j) = d_mu_raw;
+          p.d_out(action_dim + i, j) = d_log_std * head.log_std.squash_derivative(out(action_dim + i, j));
+        }
+      }
+      weight *= config_.rho;
+    }
+    p.grads.setZero();
+    model_.policy_net().backward(model_.policy_params(k).data(), p.tape, p.d_out, p.grads.data());
+  }
+
+  // ------------------------------------------------------------------- shards
+
+  // The shards of an update of `b` sequences: one per thread of the pool, at most one per
+  // sequence. Shard s holds sequences [first, first + size), weight size / b. With several
+  // shards and value dropout, each shard draws its masks from its own generator, seeded
+  // here from the learner's (without dropout the learner's stream is the one-thread one).
+  int prepare_shards(Index b) {
+    const int shards = pool_ == nullptr ? 1 : static_cast<int>(std::min<Index>(pool_->size(), b));
+    while (static_cast<int>(shards_.size()) < shards) add_shard();
+    for (int s = 0; s < shards; ++s) {
+      Shard& sh = shards_[s];
+      sh.first = b * s / shards;
+      sh.size = b * (s + 1) / shards - sh.first;
+      sh.weight = static_cast<S>(static_cast<double>(sh.size) / static_cast<double>(b));
+      if (shards == 1 || config_.value_dropout == 0.0) {
+        sh.rng = &rng_;  // drawn from only with dropout, so never by two threads at once
+      } else {
+        sh.own_rng.seed(rng_());
+        sh.rng = &sh.own_rng;
+      }
+    }
+    return shards;
+  }
+
+  // Shard 0 as the whole batch: the public step functions.
+  Shard& single_shard() noexcept {
+    shards_[0].rng = &rng_;
+    return shards_[0];
+  }
+
+  void add_shard() {
+    Shard& sh = shards_.emplace_back();
+    sh.grads = nn::Arena<S>::Zero(model_param_count);
+    sh.termination_grads = nn::Arena<S>::Zero(model_.termination_params().size());
+    for (auto& p : sh.policy) p.grads = nn::Arena<S>::Zero(policy_param_count);
+  }
+
+  // f(shard) for the first `shards` shards, on the pool's threads when there are several.
+  template <typename F>
+  void run_shards(int shards, F&& f) {
+    if (shards == 1) {
+      f(shards_[0]);
+      return;
+    }
+    auto each = [&](int s) {
+      if (s < shards) f(shards_[static_cast<std::size_t>(s)]);
+    };
+    pool_->run(each);
+  }
+
+  // Shard 0's arena (picked by `arena`) becomes Σ_s weight_s · arena_s, added in shard
+  // order; the threads split the parameters, so the result does not depend on them.
+  template <typename Pick>
+  void reduce_shards(int shards, Pick arena) {
+    S* total = arena(shards_[0]).data();
+    const Index size = arena(shards_[0]).size();
+    auto part = [&](int t) {
+      const int threads = pool_->size();
+      const Index begin = size * t / threads, end = size * (t + 1) / threads;
+      for (Index i = begin; i < end; ++i) total[i] *= shards_[0].weight;
+      for (int s = 1; s < shards; ++s) {
+        const S w = shards_[static_cast<std::size_t>(s)].weight;
+        const S* g = arena(shards_[static_cast<std::size_t>(s)]).data();
+        for (Index i = begin; i < end; ++i) total[i] += w * g[i];
+      }
+    };
+    pool_->run(part);
+  }
+
+  // Columns t · stride + [first, first + count) of a time-major batch, for every step t,
+  // into `to` (resized to steps · count columns).
+  template <typename M>
+  static void take_columns(const M& from, Index steps, Index stride, Index first, Index count, M& to) {
+    to.resize(from.rows(), steps * count);
+    for (Index t = 0; t < steps; ++t) to.middleCols(t * count, count) = from.middleCols(t * stride + first, count);
+  }
+
+  // The sequences [first, first + count) of `from`, as a batch of their own.
+  static void take_sequences(const TrainingBatch<D, S>& from, Index first, Index count, TrainingBatch<D, S>& to) {
+    const int h = from.horizon;
+    to.horizon = h;
+    to.size = count;
+    take_columns(from.obs, h + 1, from.size, first, count, to.obs);
+    take_columns(from.action, h, from.size, first, count, to.action);
+    take_columns(from.reward, h, from.size, first, count, to.reward);
+    if (from.terminated.cols() == Index{h} * from.size) take_columns(from.terminated, h, from.size, first, count, to.terminated);
+    take_columns(from.expert_mean, h, from.size, first, count, to.expert_mean);
+    take_columns(from.expert_std, h, from.size, first, count, to.expert_std);
+  }
+
 
   // Adds the scaled entropy's gradient (weight `d_entropy`) to one action dimension's
   // ∂/∂μ_raw and ∂/∂log σ: for BMPC's head A · lp (lp + 2ε)/(lp + ε)² on log σ; for
@@ -968,10 +1247,12 @@ class Learner {
   // The gradient of the parameter at `p`, found by the arena that holds it.
   S* grad_of(const S* p) noexcept {
     auto inside = [p](const nn::Arena<S>& a) { return a.size() > 0 && p >= a.data() && p < a.data() + a.size(); };
-    if (inside(model_.model_params())) return grads_.data() + (p - model_.model_params().data());
-    if (inside(model_.termination_params())) return termination_grads_.data() + (p - model_.termination_params().data());
+    if (inside(model_.model_params())) return model_grads().data() + (p - model_.model_params().data());
+    if (inside(model_.termination_params())) {
+      return termination_grads().data() + (p - model_.termination_params().data());
+    }
     for (int k = 0; k < num_policies; ++k) {
-      if (inside(model_.policy_params(k))) return state(k).grads.data() + (p - model_.policy_params(k).data());
+      if (inside(model_.policy_params(k))) return policy_grads(k).data() + (p - model_.policy_params(k).data());
     }
     return nullptr;
   }
@@ -997,35 +1278,21 @@ class Learner {
     if (model_.config().episodic) check_size("TrainingBatch.terminated columns", n, batch.terminated.cols());
   }
 
-  void ensure_train_workspace(Index capacity) {
-    if (train_ws_.capacity < capacity) train_ws_ = model_.make_workspace(capacity);
-  }
-
   LearnerConfig config_;
   ModelType model_;
   Value value_train_;  // the value net's structure with the training dropout
   Rng rng_;
   Communicator* comm_ = &single_process();
+  ThreadPool* pool_ = nullptr;
   std::vector<S> gathered_;  // every rank's values for a running scale
-  nn::Arena<S> grads_, termination_grads_, target_value_;
+  nn::Arena<S> target_value_;
   nn::AdamState<S> encoder_adam_, rest_adam_, termination_adam_;
   std::array<PolicyState, num_policies> policies_;
 
   // Training scratch (grows on the first update, then reused).
-  Trace trace_;
-  PolicyTrace policy_b_trace_;
-  Tapes tapes_;
-  Workspace train_ws_;
-  Batch<action_dim> noise_, rollout_a_;
-  Batch<latent_dim> rollout_z_, dz_, dz_termination_;
-  Batch<value_input_dim> dz_value_, q_input_, d_q_input_, d_q_member_;
-  Batch<za_dim> dza_, dza_step_;
-  Batch<num_bins> d_reward_logits_, d_q_logits_;
-  std::array<Batch<num_bins>, num_q> d_value_logits_;
-  std::array<typename Value::Tape, 2> q_tapes_;
-  Eigen::Matrix<S, 2, Eigen::Dynamic> q_members_;
-  nn::Arena<S> q_scratch_grads_;
-  Batch<1> done_, d_termination_;
+  std::vector<Shard> shards_;
+  Batch<action_dim> noise_, td_eps_;
+  std::vector<S> scale_values_;  // a running scale's t = 0 values, gathered from the shards
 };
 
 }  // namespace bmpc

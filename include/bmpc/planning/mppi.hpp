@@ -21,7 +21,7 @@
 #include "bmpc/nn/tensor.hpp"
 #include "bmpc/planning/config.hpp"
 #include "bmpc/planning/model_concept.hpp"
-#include "bmpc/planning/thread_pool.hpp"
+#include "bmpc/distributed/thread_pool.hpp"
 
 namespace bmpc {
 
