@@ -293,11 +293,13 @@ class Learner {
   UpdateInfo<S> update(const TrainingBatch<D, S>& batch, UpdatePhase phase = UpdatePhase::training,
                        Noise noise = {}) {
     check_batch(batch);
+    const int h = batch.horizon;
     const Index b = batch.size;
-    const Index n = Index{batch.horizon} * b;
+    const Index n = Index{h} * b;
     UpdateInfo<S> info;
-    // The update's randomness is drawn here, in one order whatever the number of shards:
-    // the value targets' policy noise of every imagined step, then their pair of members.
+    // The update's randomness is drawn here, in one order whatever the shards: the value
+    // targets' policy noise of every imagined step and their pair of members, then the
+    // imitating policies' noise; after the model step, each max-Q policy's noise and pair.
     const int td_steps = q_value ? 1 : config_.td_horizon;
     td_eps_.resize(action_dim, td_steps * n);
     if (noise.td != nullptr) check_size("update: noise.td columns", n, noise.td->cols());
@@ -306,16 +308,32 @@ class Learner {
       else rng_.fill_normal(td_eps_.middleCols(k * n, n).data(), n * action_dim);
     }
     const MemberPair td_pair = noise.pair_td != nullptr ? *noise.pair_td : draw_pair(num_q, rng_);
+    std::array<bool, num_policies> takes{}, imitates{};
+    for (int k = 0; k < num_policies; ++k) {
+      imitates[k] = objective(k) == PolicyObjective::imitation;
+      takes[k] = !(phase == UpdatePhase::pretraining && imitates[k]);
+      if (takes[k] && imitates[k]) policy_noise(k, n, noise);
+    }
+
+    // Every shard: value targets, model loss and gradients, and the imitating policies'
+    // forward, which reads only the rollout latents from before the model step and the
+    // policy's own weights, so that its running-scale values join the model's reduction.
     const int shards = prepare_shards(b);
     run_shards(shards, [&](Shard& sh) {
       const TrainingBatch<D, S>& mine = shards == 1 ? batch : sh.batch;
       if (shards > 1) {
         take_sequences(batch, sh.first, sh.size, sh.batch);
-        take_columns(td_eps_, td_steps * batch.horizon, b, sh.first, sh.size, sh.td_eps);
+        take_columns(td_eps_, td_steps * h, b, sh.first, sh.size, sh.td_eps);
       }
       compute_td_targets(sh, mine, shards == 1 ? td_eps_ : sh.td_eps, td_pair);
       sh.losses = model_forward(sh, mine);
       model_backward(sh, mine);
+      for (int k = 0; k < num_policies; ++k) {
+        if (!takes[k] || !imitates[k]) continue;
+        if (shards > 1) take_columns(*policy_eps_[k], h, b, sh.first, sh.size, sh.policy_eps[k]);
+        policy_columns(sh, sh.trace.zs.leftCols(h * sh.size), mine.expert_mean, mine.expert_std,
+                       shards == 1 ? *policy_eps_[k] : sh.policy_eps[k], k);
+      }
     });
     info.model = shards_[0].losses;
     if (shards > 1) {
@@ -332,11 +350,18 @@ class Learner {
       reduce_shards(shards, [](Shard& sh) -> nn::Arena<S>& { return sh.termination_grads; });
     }
     // Several ranks (docs/distributed.md): the mean of their gradients and losses, before
-    // the norm, the clip and the finiteness check, so that every rank takes the same step.
-    average(model_grads());
-    average(termination_grads());
-    average({&info.model.consistency, &info.model.reward, &info.model.value, &info.model.termination,
-             &info.model.total});
+    // the norm, the clip and the finiteness check, so that every rank takes the same step;
+    // in the same message, every rank's running-scale values of the imitating policies.
+    std::array<S, 5> losses{info.model.consistency, info.model.reward, info.model.value, info.model.termination,
+                            info.model.total};
+    std::array<std::span<S>, num_policies> scale_values{};
+    int gathers = 0;
+    for (int k = 0; k < num_policies; ++k) {
+      if (takes[k] && imitates[k]) scale_values[gathers++] = gather_scale_values(k, shards, b);
+    }
+    const std::array means{span_of(model_grads()), span_of(termination_grads()), std::span<S>(losses)};
+    reduce_across_ranks(means, std::span<const std::span<S>>(scale_values.data(), gathers));
+    info.model = {losses[0], losses[1], losses[2], losses[3], losses[4]};
     const S norm = nn::global_norm<S>({model_grads(), termination_grads()});
     info.model_grad_norm = norm;
     if (!std::isfinite(info.model.total) || !std::isfinite(norm)) {
@@ -344,44 +369,28 @@ class Learner {
       return info;
     }
     apply_model_step();
+
+    // The policies' losses and gradients: imitation from the values gathered above,
+    // max-Q after a forward against the post-step Q (docs/recipes.md §3.4).
+    std::array<std::array<S, 4>, num_policies> stats{};  // loss, σ, entropy, KL
     for (int k = 0; k < num_policies; ++k) {
-      const bool imitation = objective(k) == PolicyObjective::imitation;
-      if (phase == UpdatePhase::pretraining && imitation) continue;
-      // Imitation learns on the rollout latents z_0..z_{H-1} from before the model step;
-      // max-Q on all H + 1 of them, against the post-step Q (docs/recipes.md §3.4).
-      const int steps = imitation ? batch.horizon : batch.horizon + 1;
-      const auto* fixed = k == 0 ? noise.policy : noise.policy_b;
-      if (fixed != nullptr) check_size("update: policy noise columns", steps * b, fixed->cols());
-      const Batch<action_dim>& eps = fixed != nullptr ? *fixed : draw_noise(steps * b);
-      MemberPair pair{0, 1};
-      if (!imitation) pair = noise.pair_pi != nullptr ? *noise.pair_pi : draw_pair(num_q, rng_);
-      run_shards(shards, [&](Shard& sh) {
-        const TrainingBatch<D, S>& mine = shards == 1 ? batch : sh.batch;
-        if (shards > 1) take_columns(eps, steps, b, sh.first, sh.size, sh.policy_eps);
-        const Batch<action_dim>& my_eps = shards == 1 ? eps : sh.policy_eps;
-        const auto zs = sh.trace.zs.leftCols(steps * sh.size);
-        if (imitation) {
-          policy_columns(sh, zs, mine.expert_mean, mine.expert_std, my_eps, k);
-        } else if constexpr (q_value) {
-          q_policy_columns(sh, zs, my_eps, pair, k);
-        }
-      });
-      // The running scale sees the t = 0 values of the whole batch, in sequence order.
-      if (shards == 1) {
-        const PolicyTrace& tr = trace_of(shards_[0], k);
-        update_scale_from(state(k).scale, imitation ? tr.kl.data() : tr.q.data(), b, trace_of(shards_[0], k).scale_step);
-      } else {
-        scale_values_.resize(b);
-        for (int s = 0; s < shards; ++s) {
-          const PolicyTrace& tr = trace_of(shards_[s], k);
-          const auto& values = imitation ? tr.kl : tr.q;
-          std::copy(values.data(), values.data() + shards_[s].size, scale_values_.data() + shards_[s].first);
-        }
-        update_scale_from(state(k).scale, scale_values_.data(), b, trace_of(shards_[0], k).scale_step);
+      if (!takes[k]) continue;
+      if (imitates[k]) {
+        trace_of(shards_[0], k).scale_step = state(k).scale.update(scale_values_[k].data(), scale_values_[k].size());
+      } else if constexpr (q_value) {
+        policy_noise(k, n + b, noise);
+        const MemberPair pair = noise.pair_pi != nullptr ? *noise.pair_pi : draw_pair(num_q, rng_);
+        run_shards(shards, [&](Shard& sh) {
+          if (shards > 1) take_columns(*policy_eps_[k], h + 1, b, sh.first, sh.size, sh.policy_eps[k]);
+          q_policy_columns(sh, sh.trace.zs, shards == 1 ? *policy_eps_[k] : sh.policy_eps[k], pair, k);
+        });
+        const std::span<S> values = gather_scale_values(k, shards, b);
+        reduce_across_ranks({}, std::span<const std::span<S>>(&values, 1));
+        trace_of(shards_[0], k).scale_step = state(k).scale.update(values.data(), values.size());
       }
       run_shards(shards, [&](Shard& sh) {
         const TrainingBatch<D, S>& mine = shards == 1 ? batch : sh.batch;
-        if (imitation) {
+        if (imitates[k]) {
           sh.policy_loss = policy_loss(sh, sh.size, k);
           policy_backward(sh, mine.expert_mean, mine.expert_std, sh.size, k);
         } else if constexpr (q_value) {
@@ -389,19 +398,29 @@ class Learner {
           q_policy_backward(sh, sh.size, k);
         }
       });
-      S loss = 0, policy_std = 0, entropy = 0, kl = 0;
       for (int s = 0; s < shards; ++s) {
         const Shard& sh = shards_[s];
         const PolicyTrace& tr = trace_of(sh, k);
         const S w = shards == 1 ? S(1) : sh.weight;
-        loss += w * sh.policy_loss;
-        policy_std += w * tr.pi_std.mean();
-        entropy += w * -tr.log_prob_c.mean();
-        if (imitation) kl += w * tr.kl.mean();
+        stats[k][0] += w * sh.policy_loss;
+        stats[k][1] += w * tr.pi_std.mean();
+        stats[k][2] += w * -tr.log_prob_c.mean();
+        if (imitates[k]) stats[k][3] += w * tr.kl.mean();
       }
       if (shards > 1) reduce_shards(shards, [k](Shard& sh) -> nn::Arena<S>& { return sh.policy[k].grads; });
-      average(policy_grads(k));
-      average({&loss, &policy_std, &entropy, &kl});
+    }
+    // Every policy's gradients and statistics, averaged over the ranks in one message.
+    std::array<std::span<S>, 2 * num_policies> policy_means{};
+    int parts = 0;
+    for (int k = 0; k < num_policies; ++k) {
+      if (!takes[k]) continue;
+      policy_means[parts++] = span_of(policy_grads(k));
+      policy_means[parts++] = std::span<S>(stats[k]);
+    }
+    if (parts > 0) reduce_across_ranks(std::span<const std::span<S>>(policy_means.data(), parts), {});
+    for (int k = 0; k < num_policies; ++k) {
+      if (!takes[k]) continue;
+      const S loss = stats[k][0];
       const S pi_norm = nn::global_norm<S>({policy_grads(k)});
       const bool finite = std::isfinite(loss) && std::isfinite(pi_norm);
       if (finite) apply_policy_step(k);
@@ -410,9 +429,9 @@ class Learner {
         info.policy_loss = loss;
         info.policy_grad_norm = pi_norm;
         info.policy_updated = finite;
-        info.policy_std = policy_std;
-        info.policy_entropy = entropy;
-        info.kl = kl;
+        info.policy_std = stats[k][1];
+        info.policy_entropy = stats[k][2];
+        info.kl = stats[k][3];
       } else {
         info.policy_b_loss = loss;
         info.policy_b_updated = finite;
@@ -493,7 +512,7 @@ class Learner {
     Shard& sh = single_shard();
     policy_columns(sh, zs, expert_mean, expert_std, eps, k);
     PolicyTrace& tr = trace_of(sh, k);
-    if (update_scale) update_scale_from(state(k).scale, tr.kl.data(), batch_size, tr.scale_step);
+    if (update_scale) update_scale_from(k, tr.kl.data(), batch_size, tr.scale_step);
     return policy_loss(sh, batch_size, k);
   }
 
@@ -521,7 +540,7 @@ class Learner {
     Shard& sh = single_shard();
     q_policy_columns(sh, zs, eps, pair != nullptr ? *pair : draw_pair(num_q, rng_), k);
     PolicyTrace& tr = trace_of(sh, k);
-    if (update_scale) update_scale_from(state(k).scale, tr.q.data(), batch_size, tr.scale_step);
+    if (update_scale) update_scale_from(k, tr.q.data(), batch_size, tr.scale_step);
     return q_policy_loss(sh, batch_size, k);
   }
 
@@ -576,35 +595,74 @@ class Learner {
   }
 
  private:
-  // The mean over the ranks of a gradient arena, or of a few scalars (nothing for one
-  // process: the single-process update is unchanged to the bit).
-  void average(nn::Arena<S>& arena) {
-    comm_->allreduce_mean(std::span<S>(arena.data(), static_cast<std::size_t>(arena.size())));
-  }
-  void average(std::initializer_list<S*> scalars) {
-    if (comm_->size() == 1) return;
-    std::array<S, 8> packed{};
-    BMPC_ASSERT(scalars.size() <= packed.size(), "Learner::average: too many scalars");
-    std::size_t i = 0;
-    for (S* v : scalars) packed[i++] = *v;
-    comm_->allreduce_mean(std::span<S>(packed.data(), scalars.size()));
-    i = 0;
-    for (S* v : scalars) *v = packed[i++];
+  static std::span<S> span_of(nn::Arena<S>& arena) noexcept {
+    return {arena.data(), static_cast<std::size_t>(arena.size())};
   }
 
-  // Moves a running scale from `n` values of this rank's batch and the same of every other
-  // rank (rank 0's first): the percentiles of the global batch, identical on every rank.
+  // One sum over the ranks, in one message, of every span in `means` and `gathers`: the
+  // spans of `means` become their mean over the ranks; those of `gathers`, which hold this
+  // rank's values in its slot and zeros elsewhere, every rank's values in rank order.
+  // Nothing to do for one process: the single-process update is unchanged to the bit.
+  void reduce_across_ranks(std::span<const std::span<S>> means, std::span<const std::span<S>> gathers) {
+    if (comm_->size() == 1) return;
+    std::size_t total = 0;
+    for (const auto& part : means) total += part.size();
+    for (const auto& part : gathers) total += part.size();
+    packed_.resize(total);
+    auto at = packed_.begin();
+    for (const auto& part : means) at = std::copy(part.begin(), part.end(), at);
+    for (const auto& part : gathers) at = std::copy(part.begin(), part.end(), at);
+    comm_->allreduce_sum(std::span<S>(packed_));
+    const S ranks = static_cast<S>(comm_->size());
+    auto from = packed_.cbegin();
+    for (const auto& part : means) {
+      for (S& v : part) v = *from++ / ranks;
+    }
+    for (const auto& part : gathers) {
+      std::copy(from, from + static_cast<std::ptrdiff_t>(part.size()), part.begin());
+      from += static_cast<std::ptrdiff_t>(part.size());
+    }
+  }
+
+  // Policy k's running-scale values of this rank's batch, the t = 0 values of every shard
+  // in sequence order (KL for imitation, Q for max-Q), in this rank's slot of a span of
+  // size() · b values (zeros elsewhere) for reduce_across_ranks to gather.
+  std::span<S> gather_scale_values(int k, int shards, Index b) {
+    std::vector<S>& all = scale_values_[k];
+    all.assign(static_cast<std::size_t>(b) * static_cast<std::size_t>(comm_->size()), S(0));
+    S* mine = all.data() + b * comm_->rank();
+    for (int s = 0; s < shards; ++s) {
+      const PolicyTrace& tr = trace_of(shards_[s], k);
+      const S* values = objective(k) == PolicyObjective::imitation ? tr.kl.data() : tr.q.data();
+      std::copy(values, values + shards_[s].size, mine + shards_[s].first);
+    }
+    return std::span<S>(all);
+  }
+
+  // Moves policy k's running scale from the `n` values of a whole batch on this rank and
+  // every other rank's (the public step functions).
   template <typename Step>
-  void update_scale_from(RunningScale<S>& scale, const S* values, Index n, Step& step) {
-    if (comm_->size() == 1) {
-      step = scale.update(values, static_cast<std::size_t>(n));
+  void update_scale_from(int k, const S* values, Index n, Step& step) {
+    std::vector<S>& all = scale_values_[k];
+    all.assign(static_cast<std::size_t>(n) * static_cast<std::size_t>(comm_->size()), S(0));
+    std::copy(values, values + n, all.begin() + static_cast<std::ptrdiff_t>(n) * comm_->rank());
+    const std::span<S> gathered(all);
+    reduce_across_ranks({}, std::span<const std::span<S>>(&gathered, 1));
+    step = state(k).scale.update(all.data(), all.size());
+  }
+
+  // Policy k's noise for `n` columns: the fixed one of `noise`, or drawn.
+  void policy_noise(int k, Index n, const Noise& noise) {
+    const auto* fixed = k == 0 ? noise.policy : noise.policy_b;
+    if (fixed != nullptr) {
+      check_size("update: policy noise columns", n, fixed->cols());
+      policy_eps_[k] = fixed;
       return;
     }
-    const std::size_t all = static_cast<std::size_t>(n) * static_cast<std::size_t>(comm_->size());
-    gathered_.assign(all, S(0));
-    std::copy(values, values + n, gathered_.begin() + static_cast<std::ptrdiff_t>(n) * comm_->rank());
-    comm_->allreduce_sum(std::span<S>(gathered_));  // zeros elsewhere: the sum is the concatenation
-    step = scale.update(gathered_.data(), all);
+    Batch<action_dim>& drawn = policy_draws_[k];
+    drawn.resize(action_dim, n);
+    rng_.fill_normal(drawn.data(), drawn.size());
+    policy_eps_[k] = &drawn;
   }
 
   struct Tapes {
@@ -634,7 +692,8 @@ class Learner {
     Index first = 0, size = 0;   // the sequences [first, first + size) of the batch
     S weight = 1;                // size / batch size
     TrainingBatch<D, S> batch;   // those sequences (several shards)
-    Batch<action_dim> td_eps, policy_eps;  // their columns of the update's noise (several shards)
+    Batch<action_dim> td_eps;    // their columns of the update's noise (several shards)
+    std::array<Batch<action_dim>, num_policies> policy_eps;
     Rng own_rng;                 // dropout with several shards
     Rng* rng = nullptr;          // dropout: the learner's generator with one shard
     ModelLosses<S> losses;
@@ -1260,13 +1319,6 @@ class Learner {
   static S expert_mu(S m) noexcept { return std::isnan(m) ? S(0) : m; }
   static S expert_sigma(S s) noexcept { return std::isnan(s) ? S(1) : s; }
 
-  // Fresh standard-normal noise of `n` columns from the learner's generator.
-  const Batch<action_dim>& draw_noise(Index n) {
-    noise_.resize(action_dim, n);
-    rng_.fill_normal(noise_.data(), noise_.size());
-    return noise_;
-  }
-
   void check_batch(const TrainingBatch<D, S>& batch) const {
     if (batch.horizon < 1 || batch.size < 1) throw SizeError("TrainingBatch: empty batch");
     const Index n = Index{batch.horizon} * batch.size;
@@ -1284,15 +1336,17 @@ class Learner {
   Rng rng_;
   Communicator* comm_ = &single_process();
   ThreadPool* pool_ = nullptr;
-  std::vector<S> gathered_;  // every rank's values for a running scale
+  std::vector<S> packed_;  // the spans of one reduction across the ranks
   nn::Arena<S> target_value_;
   nn::AdamState<S> encoder_adam_, rest_adam_, termination_adam_;
   std::array<PolicyState, num_policies> policies_;
 
   // Training scratch (grows on the first update, then reused).
   std::vector<Shard> shards_;
-  Batch<action_dim> noise_, td_eps_;
-  std::vector<S> scale_values_;  // a running scale's t = 0 values, gathered from the shards
+  Batch<action_dim> td_eps_;
+  std::array<Batch<action_dim>, num_policies> policy_draws_;     // each policy's drawn noise
+  std::array<const Batch<action_dim>*, num_policies> policy_eps_{};  // its noise: drawn or fixed
+  std::array<std::vector<S>, num_policies> scale_values_;  // its running-scale values, every rank's
 };
 
 }  // namespace bmpc
