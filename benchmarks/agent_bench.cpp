@@ -182,6 +182,7 @@ constexpr Dims kCpu = programs::PresetCpu<24, 6>;
 
 BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Arg(2)->Iterations(1);
 BENCHMARK(bench::BM_bf16_peak)->Arg(1)->Arg(2)->Iterations(1);
+BENCHMARK(bench::BM_read_rate)->Arg(450 << 10)->Arg(900 << 10)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_plan_acting, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_plan_acting, kSmall)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_plan_reanalysis, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -3,7 +3,9 @@
 //   fp32_peak_gflops(T)  chains of independent fp32 FMAs on the widest vector registers
 //                        the build targets (AVX-512, else AVX2 + FMA), on T threads;
 //   bf16_peak_gflops(T)  the same with vdpbf16ps (bf16 pairs, fp32 accumulation) where
-//                        the build targets AVX512-BF16; 0 where it does not.
+//                        the build targets AVX512-BF16; 0 where it does not;
+//   BM_read_rate(bytes)  one thread reading a working set of `bytes` again and again: the
+//                        floor of a matrix-vector chain that reads each weight once.
 // No real kernel can beat these loops: they do nothing but issue the widest multiply-add
 // with enough independent accumulators to cover its latency on every FMA port.
 #pragma once
@@ -13,6 +15,7 @@
 #include <bmpc/distributed/thread_pool.hpp>
 #include <immintrin.h>
 #include <chrono>
+#include <cstdint>
 #include <map>
 #include <string>
 #include <vector>
@@ -155,6 +158,31 @@ inline void BM_bf16_peak(benchmark::State& state) {
   state.counters["GFLOP/s"] = bf16_peak_gflops(threads);
   state.counters["threads"] = threads;
 #endif
+}
+
+// GB/s of one thread summing a cache-resident array of range(0) bytes on whole vector
+// registers, and the time of one pass: no product that reads as many weights once per
+// call (a forward for one sample) can take less.
+inline void BM_read_rate(benchmark::State& state) {
+  const std::size_t n = static_cast<std::size_t>(state.range(0)) / sizeof(float) / 64 * 64;
+  std::vector<float> values(n, 1.0f);
+#if defined(__AVX2__)
+  __m256 acc[8];
+  for (auto& a : acc) a = _mm256_setzero_ps();
+  for (auto _ : state) {
+    for (std::size_t i = 0; i < n; i += 64) {
+      for (int j = 0; j < 8; ++j) acc[j] = _mm256_add_ps(acc[j], _mm256_loadu_ps(values.data() + i + 8 * j));
+    }
+    benchmark::DoNotOptimize(acc);
+  }
+#else
+  float acc = 0;
+  for (auto _ : state) {
+    for (float v : values) acc += v;
+    benchmark::DoNotOptimize(acc);
+  }
+#endif
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations()) * static_cast<std::int64_t>(n * sizeof(float)));
 }
 
 }  // namespace bench

@@ -34,6 +34,12 @@ TEST_CASE("two ranks with half a batch each take the whole batch's update", "[di
   const auto [batch, td, pi] = test::random_update<kTiny>(h, size, rng);
 
   Tiny whole(model_config, config, 5), rank0(model_config, config, 5), rank1(model_config, config, 5);
+  // Each rank on one thread, or sharding its half over two threads of its own.
+  const int threads = GENERATE(1, 2);
+  INFO(threads << " threads per rank");
+  ThreadPool pool0(threads), pool1(threads);
+  rank0.set_thread_pool(pool0);
+  rank1.set_thread_pool(pool1);
   test::InProcessGroup group(2);
   rank0.set_communicator(group.rank(0));
   rank1.set_communicator(group.rank(1));
@@ -77,7 +83,8 @@ TEST_CASE("two ranks with half a batch each take the whole batch's update", "[di
 // `threads`, with every random draw fixed: the two agree up to the order of the sums.
 template <Dims D>
 void check_threads_take_one_thread_update(const ModelConfig& model_config, const LearnerConfig& config, Index size,
-                                          int threads, bool episodic = false) {
+                                          int threads, UpdatePhase phase = UpdatePhase::training) {
+  const bool episodic = model_config.episodic;
   using L = Learner<D, double>;
   const int h = 3;
   Rng rng(17);
@@ -103,8 +110,8 @@ void check_threads_take_one_thread_update(const ModelConfig& model_config, const
   many.set_thread_pool(pool);
   for (int step = 0; step < 3; ++step) {
     INFO("update " << step << ", " << threads << " threads, " << size << " sequences");
-    const auto expected = one.update(batch, UpdatePhase::training, noise);
-    const auto got = many.update(batch, UpdatePhase::training, noise);
+    const auto expected = one.update(batch, phase, noise);
+    const auto got = many.update(batch, phase, noise);
     CHECK((many.model().model_params() - one.model().model_params()).cwiseAbs().maxCoeff() < 1e-12);
     for (int k = 0; k < D.num_policies; ++k) {
       CHECK((many.model().policy_params(k) - one.model().policy_params(k)).cwiseAbs().maxCoeff() < 1e-12);
@@ -125,11 +132,12 @@ void check_threads_take_one_thread_update(const ModelConfig& model_config, const
     CHECK(got.policy_entropy == Approx(expected.policy_entropy).epsilon(1e-12));
     CHECK(got.kl == Approx(expected.kl).epsilon(1e-12));
     CHECK(got.policy_b_loss == Approx(expected.policy_b_loss).epsilon(1e-12));
-    CHECK(got.policy_updated);
+    CHECK(got.policy_updated == expected.policy_updated);
   }
   // The updates changed the weights: the comparison is not of untouched parameters.
   CHECK(one.rest_adam().step == 3);
-  CHECK(one.policy_adam(0).step == 3);
+  const bool policy_steps = phase == UpdatePhase::training || config.objective == PolicyObjective::max_q;
+  CHECK(one.policy_adam(0).step == (policy_steps ? 3 : 0));
 }
 
 TEST_CASE("an update on several threads takes the one-thread update", "[distributed][threads]") {
@@ -148,6 +156,13 @@ TEST_CASE("an update on several threads takes the one-thread update", "[distribu
   SECTION("more threads than sequences: one shard per sequence") {
     check_threads_take_one_thread_update<kTiny>(model_config, config, 2, 3);
   }
+  SECTION("BMPC, episodic") {
+    model_config.episodic = true;
+    check_threads_take_one_thread_update<kTiny>(model_config, config, 7, 2);
+  }
+  SECTION("BMPC, pretraining: the model step alone") {
+    check_threads_take_one_thread_update<kTiny>(model_config, config, 8, 2, UpdatePhase::pretraining);
+  }
 }
 
 constexpr Dims kTinyQ = recipe_dims(kTiny, Recipe::variant1);
@@ -158,13 +173,13 @@ TEST_CASE("the recipes' updates on several threads take the one-thread update", 
     agent.learner.value_dropout = 0.0;
     agent.model.discount = 0.99;
     INFO(names(recipe)[static_cast<int>(recipe)]);
-    // variant 1's sizes serve both: TD-MPC2 trains the first of its two policies.
     if (recipe == Recipe::variant1) {
       check_threads_take_one_thread_update<kTinyQ>(agent.model, agent.learner, 7, 2);
-    } else {
+    } else {  // TD-MPC2, episodic, in pretraining (its max-Q policy steps there) and training
       constexpr Dims kOne = recipe_dims(kTiny, Recipe::tdmpc2);
       agent.model.episodic = true;
-      check_threads_take_one_thread_update<kOne>(agent.model, agent.learner, 6, 2, true);
+      check_threads_take_one_thread_update<kOne>(agent.model, agent.learner, 6, 2, UpdatePhase::pretraining);
+      check_threads_take_one_thread_update<kOne>(agent.model, agent.learner, 6, 2);
     }
   }
 }

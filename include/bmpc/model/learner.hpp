@@ -15,9 +15,11 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <exception>
 #include <initializer_list>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "bmpc/distributed/communicator.hpp"
@@ -42,7 +44,7 @@ struct UpdateNoise {
   const nn::Batch<S, ActionDim>* td = nullptr;        ///< ε of the value target's policy sample (H · size columns)
   const nn::Batch<S, ActionDim>* policy = nullptr;    ///< ε of policy A's step (H, or H + 1 for max-Q, · size)
   const nn::Batch<S, ActionDim>* policy_b = nullptr;  ///< ε of policy B's step
-  const MemberPair* pair_td = nullptr;                ///< the target members of a Q-iteration target
+  const MemberPair* pair_td = nullptr;                ///< the target ensemble's pair of members
   const MemberPair* pair_pi = nullptr;                ///< the online members of a max-Q policy step
 };
 
@@ -313,6 +315,9 @@ class Learner {
       imitates[k] = objective(k) == PolicyObjective::imitation;
       takes[k] = !(phase == UpdatePhase::pretraining && imitates[k]);
       if (takes[k] && imitates[k]) policy_noise(k, n, noise);
+      // A max-Q policy's noise is taken after the model step: its size is checked now.
+      const auto* fixed = k == 0 ? noise.policy : noise.policy_b;
+      if (takes[k] && !imitates[k] && fixed != nullptr) check_size("update: policy noise columns", n + b, fixed->cols());
     }
 
     // Every shard: value targets, model loss and gradients, and the imitating policies'
@@ -347,7 +352,9 @@ class Learner {
         info.model.total += sh.weight * sh.losses.total;
       }
       reduce_shards(shards, [](Shard& sh) -> nn::Arena<S>& { return sh.grads; });
-      reduce_shards(shards, [](Shard& sh) -> nn::Arena<S>& { return sh.termination_grads; });
+      if (model_.config().episodic) {
+        reduce_shards(shards, [](Shard& sh) -> nn::Arena<S>& { return sh.termination_grads; });
+      }
     }
     // Several ranks (docs/distributed.md): the mean of their gradients and losses, before
     // the norm, the clip and the finiteness check, so that every rank takes the same step;
@@ -445,11 +452,12 @@ class Learner {
   /// \brief Step 1: the value targets y_t, t < H, without gradient (docs/algorithm.md
   /// §3.1, docs/recipes.md §3.3), writing trace().true_zs = encoder(o_t) and td_targets.
   ///
-  /// Model-based (V): y_t = Σ_{k<N} γ^k r̂_k + γ^N · mean V̄(z_N) along an imagined
-  /// rollout from ẑ_t that samples policy A (acting bounds); `eps` is the first step's
-  /// noise. Q-iteration: y_t = r_t + γ (1 − d_t) · reduce(Q̄_i, Q̄_j)(ẑ_{t+1}, a′) with a′
-  /// policy A's sample at ẑ_{t+1} (noise `eps`, column t · size + b) and one pair of
-  /// target members (`pair`, or drawn) for all t and b.
+  /// Model-based (V): y_t = Σ_{k<N} γ^k r̂_k + γ^N · mean(V̄_i, V̄_j)(z_N) along an
+  /// imagined rollout from ẑ_t that samples policy A (acting bounds); `eps` is the first
+  /// step's noise (the later steps' is drawn). Q-iteration: y_t = r_t + γ (1 − d_t) ·
+  /// reduce(Q̄_i, Q̄_j)(ẑ_{t+1}, a′) with a′ policy A's sample at ẑ_{t+1} (noise `eps`,
+  /// column t · size + b). Both use one pair of target members (`pair`, or drawn) for
+  /// all t and b.
   void compute_td_targets(const TrainingBatch<D, S>& batch, const Batch<action_dim>& eps,
                           const MemberPair* pair = nullptr) {
     check_batch(batch);
@@ -695,7 +703,8 @@ class Learner {
     Batch<action_dim> td_eps;    // their columns of the update's noise (several shards)
     std::array<Batch<action_dim>, num_policies> policy_eps;
     Rng own_rng;                 // dropout with several shards
-    Rng* rng = nullptr;          // dropout: the learner's generator with one shard
+    Rng* rng = nullptr;          // dropout: own_rng, or the learner's generator (see prepare_shards)
+    std::exception_ptr error;    // what its part of an update threw
     ModelLosses<S> losses;
     S policy_loss = 0;
     nn::Arena<S> grads, termination_grads;
@@ -1205,7 +1214,8 @@ class Learner {
     for (auto& p : sh.policy) p.grads = nn::Arena<S>::Zero(policy_param_count);
   }
 
-  // f(shard) for the first `shards` shards, on the pool's threads when there are several.
+  // f(shard) for the first `shards` shards, on the pool's threads when there are several;
+  // an exception of a shard (an allocation on the first update) reaches the caller.
   template <typename F>
   void run_shards(int shards, F&& f) {
     if (shards == 1) {
@@ -1213,9 +1223,20 @@ class Learner {
       return;
     }
     auto each = [&](int s) {
-      if (s < shards) f(shards_[static_cast<std::size_t>(s)]);
+      if (s >= shards) return;
+      Shard& sh = shards_[static_cast<std::size_t>(s)];
+      try {
+        f(sh);
+      } catch (...) {
+        sh.error = std::current_exception();
+      }
     };
     pool_->run(each);
+    for (int s = 0; s < shards; ++s) {
+      if (std::exception_ptr e = std::exchange(shards_[static_cast<std::size_t>(s)].error, nullptr)) {
+        std::rethrow_exception(e);
+      }
+    }
   }
 
   // Shard 0's arena (picked by `arena`) becomes Σ_s weight_s · arena_s, added in shard
