@@ -324,33 +324,36 @@ class Learner {
     // forward, which reads only the rollout latents from before the model step and the
     // policy's own weights, so that its running-scale values join the model's reduction.
     const int shards = prepare_shards(b);
+    // One shard reads the update's own batch and noise; several read their copied slices.
+    const auto batch_of = [&](const Shard& sh) -> const TrainingBatch<D, S>& { return shards == 1 ? batch : sh.batch; };
+    const auto policy_eps_of = [&](const Shard& sh, int k) -> const Batch<action_dim>& {
+      return shards == 1 ? *policy_eps_[k] : sh.policy_eps[k];
+    };
     run_shards(shards, [&](Shard& sh) {
-      const TrainingBatch<D, S>& mine = shards == 1 ? batch : sh.batch;
       if (shards > 1) {
         take_sequences(batch, sh.first, sh.size, sh.batch);
         take_columns(td_eps_, td_steps * h, b, sh.first, sh.size, sh.td_eps);
       }
-      compute_td_targets(sh, mine, shards == 1 ? td_eps_ : sh.td_eps, td_pair);
-      sh.losses = model_forward(sh, mine);
-      model_backward(sh, mine);
+      compute_td_targets(sh, batch_of(sh), shards == 1 ? td_eps_ : sh.td_eps, td_pair);
+      sh.losses = model_forward(sh, batch_of(sh));
+      model_backward(sh, batch_of(sh));
       for (int k = 0; k < num_policies; ++k) {
         if (!takes[k] || !imitates[k]) continue;
         if (shards > 1) take_columns(*policy_eps_[k], h, b, sh.first, sh.size, sh.policy_eps[k]);
-        policy_columns(sh, sh.trace.zs.leftCols(h * sh.size), mine.expert_mean, mine.expert_std,
-                       shards == 1 ? *policy_eps_[k] : sh.policy_eps[k], k);
+        policy_columns(sh, sh.trace.zs.leftCols(h * sh.size), batch_of(sh).expert_mean, batch_of(sh).expert_std,
+                       policy_eps_of(sh, k), k);
       }
     });
-    info.model = shards_[0].losses;
+    // Σ_s weight_s · loss_s; one shard has weight 1, which is exact.
+    for (int s = 0; s < shards; ++s) {
+      const Shard& sh = shards_[s];
+      info.model.consistency += sh.weight * sh.losses.consistency;
+      info.model.reward += sh.weight * sh.losses.reward;
+      info.model.value += sh.weight * sh.losses.value;
+      info.model.termination += sh.weight * sh.losses.termination;
+      info.model.total += sh.weight * sh.losses.total;
+    }
     if (shards > 1) {
-      info.model = {};
-      for (int s = 0; s < shards; ++s) {
-        const Shard& sh = shards_[s];
-        info.model.consistency += sh.weight * sh.losses.consistency;
-        info.model.reward += sh.weight * sh.losses.reward;
-        info.model.value += sh.weight * sh.losses.value;
-        info.model.termination += sh.weight * sh.losses.termination;
-        info.model.total += sh.weight * sh.losses.total;
-      }
       reduce_shards(shards, [](Shard& sh) -> nn::Arena<S>& { return sh.grads; });
       if (model_.config().episodic) {
         reduce_shards(shards, [](Shard& sh) -> nn::Arena<S>& { return sh.termination_grads; });
@@ -389,17 +392,16 @@ class Learner {
         const MemberPair pair = noise.pair_pi != nullptr ? *noise.pair_pi : draw_pair(num_q, rng_);
         run_shards(shards, [&](Shard& sh) {
           if (shards > 1) take_columns(*policy_eps_[k], h + 1, b, sh.first, sh.size, sh.policy_eps[k]);
-          q_policy_columns(sh, sh.trace.zs, shards == 1 ? *policy_eps_[k] : sh.policy_eps[k], pair, k);
+          q_policy_columns(sh, sh.trace.zs, policy_eps_of(sh, k), pair, k);
         });
         const std::span<S> values = gather_scale_values(k, shards, b);
         reduce_across_ranks({}, std::span<const std::span<S>>(&values, 1));
         trace_of(shards_[0], k).scale_step = state(k).scale.update(values.data(), values.size());
       }
       run_shards(shards, [&](Shard& sh) {
-        const TrainingBatch<D, S>& mine = shards == 1 ? batch : sh.batch;
         if (imitates[k]) {
           sh.policy_loss = policy_loss(sh, sh.size, k);
-          policy_backward(sh, mine.expert_mean, mine.expert_std, sh.size, k);
+          policy_backward(sh, batch_of(sh).expert_mean, batch_of(sh).expert_std, sh.size, k);
         } else if constexpr (q_value) {
           sh.policy_loss = q_policy_loss(sh, sh.size, k);
           q_policy_backward(sh, sh.size, k);
@@ -408,11 +410,10 @@ class Learner {
       for (int s = 0; s < shards; ++s) {
         const Shard& sh = shards_[s];
         const PolicyTrace& tr = trace_of(sh, k);
-        const S w = shards == 1 ? S(1) : sh.weight;
-        stats[k][0] += w * sh.policy_loss;
-        stats[k][1] += w * tr.pi_std.mean();
-        stats[k][2] += w * -tr.log_prob_c.mean();
-        if (imitates[k]) stats[k][3] += w * tr.kl.mean();
+        stats[k][0] += sh.weight * sh.policy_loss;
+        stats[k][1] += sh.weight * tr.pi_std.mean();
+        stats[k][2] += sh.weight * -tr.log_prob_c.mean();
+        if (imitates[k]) stats[k][3] += sh.weight * tr.kl.mean();
       }
       if (shards > 1) reduce_shards(shards, [k](Shard& sh) -> nn::Arena<S>& { return sh.policy[k].grads; });
     }
