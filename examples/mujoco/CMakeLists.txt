@@ -130,6 +130,7 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
   set(light --planner.num_samples 64 --planner.num_elites 8 --planner.num_pi_trajs 4 --planner.iterations 2
     --batch_size 32 --reanalyze_batch_size 4)
   string(REPLACE ";" " " light_text "${light}")
+  set(tdmpc2_run ${run_dir}_tdmpc2/out/pendulum-swingup-tdmpc2-cpu-s1)  # bmpc-train's default folder
   # Fresh folders: a resume continues whatever metrics.csv its folder holds.
   add_test(NAME "bmpc-train: fresh folders" COMMAND ${CMAKE_COMMAND} -E rm -rf ${run_dir} ${run_dir}_resumed
     ${run_dir}_tdmpc2)
@@ -208,13 +209,12 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
   set_tests_properties("bmpc-train: unknown recipe lists the known ones" PROPERTIES
     PASS_REGULAR_EXPRESSION "error: unknown recipe 'tdmpc3'; known recipes: bmpc, tdmpc2, variant1, .*variant3_released")
   if("tdmpc2" IN_LIST BMPC_DMC_RECIPES)
-    # The TD-MPC2 recipe through the program, and its checkpoint through bmpc-eval.
-    add_test(NAME "bmpc-train: the tdmpc2 recipe" COMMAND bmpc-train --task pendulum-swingup --preset cpu
-      --recipe tdmpc2 --threads 1 ${light} --steps 1000 --seed-steps 500 --eval-every 1000 --eval-episodes 1
-      --out ${run_dir}_tdmpc2)
+    # The TD-MPC2 recipe through the program, into the default folder
+    # out/<task>-<recipe>-<preset>-s<seed>, and its checkpoint through bmpc-eval.
+    add_test(NAME "bmpc-train: the tdmpc2 recipe" COMMAND bash -c "mkdir -p ${run_dir}_tdmpc2 && cd ${run_dir}_tdmpc2 && exec $<TARGET_FILE:bmpc-train> --task pendulum-swingup --preset cpu --recipe tdmpc2 --threads 1 ${light_text} --steps 1000 --seed-steps 500 --eval-every 1000 --eval-episodes 1")
     set_tests_properties("bmpc-train: the tdmpc2 recipe" PROPERTIES FIXTURES_SETUP dmc_tdmpc2 FIXTURES_REQUIRED dmc_folders
-      PASS_REGULAR_EXPRESSION "tdmpc2 on pendulum-swingup.*final evaluation: MPC policy")
-    add_test(NAME "bmpc-eval: a tdmpc2 checkpoint" COMMAND bmpc-eval ${run_dir}_tdmpc2/checkpoint.bin --episodes 1
+      PASS_REGULAR_EXPRESSION "tdmpc2 on pendulum-swingup.*final evaluation: MPC policy.*metrics: out/pendulum-swingup-tdmpc2-cpu-s1/metrics.csv")
+    add_test(NAME "bmpc-eval: a tdmpc2 checkpoint" COMMAND bmpc-eval ${tdmpc2_run}/checkpoint.bin --episodes 1
       --threads 1)
     set_tests_properties("bmpc-eval: a tdmpc2 checkpoint" PROPERTIES FIXTURES_REQUIRED dmc_tdmpc2
       PASS_REGULAR_EXPRESSION "at step 1000 .*MPC policy: mean")
@@ -246,7 +246,7 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     add_test(NAME "check_results: a changed number is found" COMMAND bash -c
       "sed 's/878.6\\*\\* ± 0.3/878.7** ± 0.3/' ${results_docs}/results.md > ${run_dir}_results.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_results.md ${results_docs}/results")
     set_tests_properties("check_results: a changed number is found" PROPERTIES
-      PASS_REGULAR_EXPRESSION "'MPC, last' reads '878.7 ± 0.3', the CSV gives '878.6 ± 0.3'")
+      PASS_REGULAR_EXPRESSION "'MPC, last' reads '878.7 ± 0.3', the CSVs give '878.6 ± 0.3'")
     add_test(NAME "plot_curves: learning curve PNG" COMMAND ${SYSTEM_PYTHON3}
       ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir} ${run_dir}_resumed --out ${run_dir}/curves.png)
     set_tests_properties("plot_curves: learning curve PNG" PROPERTIES FIXTURES_REQUIRED dmc_run
@@ -260,11 +260,18 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
       # The report of issue-style results: BMPC's two seeds and a TD-MPC2 run in one
       # table (seeds with an interval, one run with the evaluation std) and one gap figure.
       add_test(NAME "plot_curves: results table and the network-planner gap figure" COMMAND bash -c
-        "${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1 ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2 ${run_dir}_tdmpc2 --out ${run_dir}_sweep/all.png --gap ${run_dir}_sweep/gap.png --markdown ${run_dir}_sweep/table.md && test -s ${run_dir}_sweep/gap.png && cat ${run_dir}_sweep/table.md")
+        "${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1 ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2 ${tdmpc2_run} --out ${run_dir}_sweep/all.png --gap ${run_dir}_sweep/gap.png --markdown ${run_dir}_sweep/table.md && test -s ${run_dir}_sweep/gap.png && cat ${run_dir}_sweep/table.md")
       set_tests_properties("plot_curves: results table and the network-planner gap figure" PROPERTIES
         FIXTURES_REQUIRED "dmc_sweep;dmc_tdmpc2" PASS_REGULAR_EXPRESSION
-        "wrote .*gap.png.*\\| pendulum-swingup \\| bmpc \\| 2 \\| 500 \\| [0-9.]+ \\[[0-9.-]+, [0-9.-]+\\] \\|.*\\| 794.7 \\| 611.6 \\|.*\\| pendulum-swingup \\| tdmpc2 \\| 1 \\| 1000 \\| [0-9.]+ ± [0-9.]+ \\|")
+        "wrote .*gap.png.*\\| pendulum-swingup \\| bmpc \\| cpu \\| 1, 2 \\| 500 \\| [0-9.]+ \\[[0-9.-]+, [0-9.-]+\\] \\|.*\\| 794.7 \\| 611.6 \\|.*\\| pendulum-swingup \\| tdmpc2 \\| cpu \\| 1 \\| 1,000 \\| [0-9.]+ ± [0-9.]+ \\|")
     endif()
+    # The table plot_curves.py writes is the one check_results.py reads: two seeds' row
+    # recomputed from their run folders, and found wrong once its interval is changed.
+    add_test(NAME "check_results: a two-seed row from plot_curves.py agrees with its runs" COMMAND bash -c
+      "${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1 ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2 --out ${run_dir}_sweep/two.png --markdown ${run_dir}_sweep/two.md && (echo '## Returns at 100k steps' && sed '/^$/q' ${run_dir}_sweep/two.md) > ${run_dir}_sweep/two_results.md && ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_sweep/two_results.md ${run_dir}_sweep && sed -i 's/ \\[/ [1/' ${run_dir}_sweep/two_results.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_sweep/two_results.md ${run_dir}_sweep")
+    set_tests_properties("check_results: a two-seed row from plot_curves.py agrees with its runs" PROPERTIES
+      FIXTURES_REQUIRED dmc_sweep PASS_REGULAR_EXPRESSION
+      "all 1 rows agree with their CSVs.*'MPC, last' reads '[0-9.]+ \\[1[0-9.-]+, [0-9.-]+\\]', the CSVs give")
   endif()
 endif()
 bmpc_label_folder_tests(mujoco)

@@ -15,9 +15,8 @@ printed.
 --gap draws the paper's central comparison: the network policy's return minus the
 planner's at every evaluation, per run, coloured by recipe (BMPC's network policy is
 meant to stay close to its planner, TD-MPC2's to lag). --markdown writes the results
-table: per task and recipe the final MPC and network returns (one seed: mean ± std over
-the evaluation episodes; several: the mean across seeds with its 95 % interval), the
-best evaluation, the wall time and rate of the runs, and the published 100k means.
+table of docs/results.md (results_cells: one row per task, recipe and preset) and the
+wall time and rate of every run.
 
 Uses Debian's python3-matplotlib; run it with /usr/bin/python3.
 """
@@ -25,6 +24,7 @@ Uses Debian's python3-matplotlib; run it with /usr/bin/python3.
 import argparse
 import csv
 import os
+import re
 import sys
 import tomllib
 
@@ -77,10 +77,10 @@ def read_run(path):
     extra holds the evaluation stds, the wall time and the last step."""
     csv_path = os.path.join(path, "metrics.csv") if os.path.isdir(path) else path
     folder = os.path.dirname(os.path.abspath(csv_path))
-    # A run folder's name, or a copied CSV's stem (docs/results/<task>-<preset>-s<seed>.csv).
+    # A run folder's name, or a copied CSV's stem (docs/results/<task>-<recipe>-<preset>-s<seed>.csv).
     stem = os.path.splitext(os.path.basename(csv_path))[0]
     label = os.path.basename(folder) if stem == "metrics" else stem
-    task, recipe = None, "bmpc"
+    task, recipe, seed = None, "bmpc", None
     # The run's config.toml, or a copy beside a copied CSV (<stem>.toml).
     config = os.path.join(folder, "config.toml" if stem == "metrics" else stem + ".toml")
     if os.path.exists(config):
@@ -88,6 +88,7 @@ def read_run(path):
             settings = tomllib.load(f)
         task = settings.get("trainer", {}).get("task") or None
         recipe = settings.get("agent", {}).get("recipe", recipe)
+        seed = settings.get("agent", {}).get("seed")
     steps, mpc, policy = [], [], []
     extra = {"mpc_std": [], "policy_std": [], "wall_s": 0.0, "last_step": 0}
     number = lambda v: float(v) if v else float("nan")  # noqa: E731
@@ -113,6 +114,10 @@ def read_run(path):
         sys.exit(f"error: {csv_path} has no evaluation rows")
     if task is None:  # no configuration: a task name at the start of the label
         task = max((t for t in PUBLISHED if label.startswith(t)), key=len, default=None)
+    # Folders and copies are named <task>-<recipe>-<preset>-s<seed> (bmpc-train --out, sweep.sh).
+    named = re.search(r"-(\w+)-s(\d+)$", label)
+    extra["preset"] = named.group(1) if named else "?"
+    extra["seed"] = seed if seed is not None else int(named.group(2)) if named else 0
     return label, task, steps, mpc, policy, recipe, extra
 
 
@@ -212,29 +217,51 @@ def plot_gap(runs, out):
     print(f"wrote {out}")
 
 
+TABLE_HEADER = ("task", "recipe", "preset", "seeds", "steps trained", "MPC, last", "network, last",
+                "MPC, best", "network, best", "BMPC 100k", "TD-MPC2 100k")
+
+
+def results_cells(members):
+    """The cells of one row of the results table, for the runs (seeds) of one task, recipe
+    and preset. One seed: the last evaluation as mean ± std over its episodes, and the best
+    evaluation with its step. Several: at the steps every seed reached, the last evaluation
+    as the mean across seeds [95 % interval], and the best of that mean with its step."""
+    _, task, *_, recipe, extra = members[0]
+    steps = sorted(set.intersection(*(set(m[2]) for m in members)))
+    cells = [task, recipe, extra["preset"], ", ".join(str(m[6]["seed"]) for m in members), f"{steps[-1]:,}"]
+    last, best = [], []
+    for column, std_key in ((3, "mpc_std"), (4, "policy_std")):
+        curve = [[m[column][m[2].index(s)] for m in members] for s in steps]
+        if len(members) == 1:
+            last.append(f"{curve[-1][0]:.1f} ± {members[0][6][std_key][-1]:.1f}")
+        else:
+            mean, lo, hi = mean_ci(curve[-1])
+            last.append(f"{mean:.1f} [{lo:.1f}, {hi:.1f}]")
+        means = [sum(v) / len(v) for v in curve]
+        top = max(range(len(means)), key=lambda i: means[i])
+        best.append(f"{means[top]:.1f} ({steps[top] // 1000}k)")
+    published = PUBLISHED.get(task, {})
+    return cells + last + best + [f"{published[name][0]:.1f}" if name in published else "–"
+                                  for name in ("BMPC", "TD-MPC2")]
+
+
 def write_markdown(groups, out):
-    """The results table: one row per task and recipe."""
+    """The results table, one row per task, recipe and preset, and the time of every run."""
     def hours(s):
         return f"{s / 3600:.1f} h" if s >= 3600 else f"{s / 60:.1f} min"
-    lines = ["| task | recipe | seeds | step | MPC policy | network policy | best MPC eval | wall time, steps/s | "
-             "published BMPC 100k | published TD-MPC2 100k |", "|" + "---|" * 10]
-    for (task, recipe, *_), members in groups.items():
-        step = min(m[2][-1] for m in members)
-        cells = []
-        for column, std_key in ((3, "mpc_std"), (4, "policy_std")):
-            finals = [m[column][m[2].index(step)] for m in members]
-            if len(members) == 1:
-                std = members[0][6][std_key][members[0][2].index(step)]
-                cells.append(f"{finals[0]:.1f} ± {std:.1f}")
-            else:
-                mean, lo, hi = mean_ci(finals)
-                cells.append(f"{mean:.1f} [{lo:.1f}, {hi:.1f}]")
-        best = max(max(m[3]) for m in members)
-        timing = ", ".join(f"{hours(m[6]['wall_s'])} at {m[6]['last_step'] / m[6]['wall_s']:.1f}"
-                           if m[6]["wall_s"] > 0 else "?" for m in members)
-        published = PUBLISHED.get(task, {})
-        lines.append(f"| {task} | {recipe} | {len(members)} | {step} | {cells[0]} | {cells[1]} | {best:.1f} | {timing} | "
-                     f"{published.get('BMPC', ('–',))[0]} | {published.get('TD-MPC2', ('–',))[0]} |")
+    rows = {}
+    for members in groups.values():
+        for m in members:  # groups are by task and recipe; rows also by preset
+            rows.setdefault((m[1], m[5], m[6]["preset"]), []).append(m)
+    lines = ["| " + " | ".join(TABLE_HEADER) + " |", "|" + "---|" * len(TABLE_HEADER)]
+    for members in rows.values():
+        members.sort(key=lambda m: m[6]["seed"])
+        lines.append("| " + " | ".join(results_cells(members)) + " |")
+    lines += ["", "| run | steps | wall time | steps/s |", "|---|---|---|---|"]
+    for members in rows.values():
+        for label, *_, extra in members:
+            rate = f"{extra['last_step'] / extra['wall_s']:.1f}" if extra["wall_s"] > 0 else "?"
+            lines.append(f"| {label} | {extra['last_step']:,} | {hours(extra['wall_s'])} | {rate} |")
     with open(out, "w") as f:
         f.write("\n".join(lines) + "\n")
     print(f"wrote {out}")

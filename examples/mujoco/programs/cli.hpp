@@ -125,7 +125,7 @@ inline void add_train_options(CLI::App& app, TrainOptions& o, bool& list) {
   app.add_flag("--no-timing", o.no_timing,
                "leave plan_ms, steps_per_s and wall_s empty in metrics.csv: the same seed and threads then "
                "write the same file");
-  app.add_option("--out", o.out, "output folder (default out/<task>-<preset>-s<seed>)");
+  app.add_option("--out", o.out, "output folder (default out/<task>-<recipe>-<preset>-s<seed>)");
   app.add_option("--resume", o.resume, "continue from this checkpoint")->check(CLI::ExistingFile);
   app.add_option("--config", o.config,
                  "replay a run's config.toml: its settings are the defaults of every option not given")

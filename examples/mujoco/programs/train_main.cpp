@@ -77,7 +77,7 @@ int main(int argc, char** argv) {
       return programs::kExitUsage;
     }
     if (o.out.empty()) {
-      o.out = "out/" + o.task + "-" + o.preset + (o.recipe == "bmpc" ? "" : "-" + o.recipe) + "-s" + std::to_string(o.seed);
+      o.out = "out/" + o.task + "-" + o.recipe + "-" + o.preset + "-s" + std::to_string(o.seed);  // as sweep.sh
     }
     return instance->train(o);
   } catch (const std::exception& e) {
