@@ -90,7 +90,8 @@ def read_run(path):
         recipe = settings.get("agent", {}).get("recipe", recipe)
         seed = settings.get("agent", {}).get("seed")
     steps, mpc, policy = [], [], []
-    extra = {"mpc_std": [], "policy_std": [], "wall_s": 0.0, "last_step": 0}
+    # processes: (first step, last step, wall seconds) of each process of a resumed run.
+    extra = {"mpc_std": [], "policy_std": [], "wall_s": 0.0, "last_step": 0, "processes": []}
     number = lambda v: float(v) if v else float("nan")  # noqa: E731
     process_wall = 0.0
     with open(csv_path, newline="") as f:
@@ -98,9 +99,10 @@ def read_run(path):
             # Wall time adds up over the processes of a resumed run (each restarts wall_s at 0).
             if row.get("wall_s"):
                 wall = float(row["wall_s"])
-                if wall < process_wall:
-                    extra["wall_s"] += process_wall
+                if wall < process_wall or not extra["processes"]:
+                    extra["processes"].append([extra["last_step"], extra["last_step"], 0.0])
                 process_wall = wall
+                extra["processes"][-1][1:] = [int(row["step"]), wall]
             extra["last_step"] = int(row["step"])
             if row["kind"] != "eval":
                 continue
@@ -109,7 +111,7 @@ def read_run(path):
             policy.append(number(row["eval_policy_mean"]))
             extra["mpc_std"].append(number(row["eval_mpc_std"]))
             extra["policy_std"].append(number(row["eval_policy_std"]))
-    extra["wall_s"] += process_wall
+    extra["wall_s"] = sum(wall for *_, wall in extra["processes"])
     if not steps:
         sys.exit(f"error: {csv_path} has no evaluation rows")
     if task is None:  # no configuration: a task name at the start of the label
@@ -257,11 +259,13 @@ def write_markdown(groups, out):
     for members in rows.values():
         members.sort(key=lambda m: m[6]["seed"])
         lines.append("| " + " | ".join(results_cells(members)) + " |")
-    lines += ["", "| run | steps | wall time | steps/s |", "|---|---|---|---|"]
+    lines += ["", "| run | steps | wall time | steps/s | processes | steps/s of each process |", "|---|---|---|---|---|---|"]
     for members in rows.values():
         for label, *_, extra in members:
             rate = f"{extra['last_step'] / extra['wall_s']:.1f}" if extra["wall_s"] > 0 else "?"
-            lines.append(f"| {label} | {extra['last_step']:,} | {hours(extra['wall_s'])} | {rate} |")
+            each = ", ".join(f"{(last - first) / wall:.1f}" if wall > 0 else "?" for first, last, wall in extra["processes"])
+            lines.append(f"| {label} | {extra['last_step']:,} | {hours(extra['wall_s'])} | {rate} | "
+                         f"{len(extra['processes'])} | {each} |")
     with open(out, "w") as f:
         f.write("\n".join(lines) + "\n")
     print(f"wrote {out}")
