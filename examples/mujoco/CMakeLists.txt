@@ -142,7 +142,7 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
   add_test(NAME "bmpc-train: resume" COMMAND bmpc-train --task pendulum-swingup --preset cpu --threads 1 ${light}
     --steps 1000 --seed-steps 500 --eval-every 500 --eval-episodes 1 --out ${run_dir}_resumed
     --resume ${run_dir}/checkpoint.bin)
-  set_tests_properties("bmpc-train: resume" PROPERTIES FIXTURES_REQUIRED dmc_run
+  set_tests_properties("bmpc-train: resume" PROPERTIES FIXTURES_REQUIRED dmc_run FIXTURES_SETUP dmc_resumed
     PASS_REGULAR_EXPRESSION "step 1000/1000.*final evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy")
   add_test(NAME "bmpc-eval: checkpoint" COMMAND bmpc-eval ${run_dir}/checkpoint.bin --episodes 1 --threads 1)
   set_tests_properties("bmpc-eval: checkpoint" PROPERTIES FIXTURES_REQUIRED dmc_run
@@ -249,8 +249,8 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
       PASS_REGULAR_EXPRESSION "'MPC, last' reads '878.7 ± 0.3', the CSVs give '878.6 ± 0.3'")
     add_test(NAME "plot_curves: learning curve PNG" COMMAND ${SYSTEM_PYTHON3}
       ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir} ${run_dir}_resumed --out ${run_dir}/curves.png)
-    set_tests_properties("plot_curves: learning curve PNG" PROPERTIES FIXTURES_REQUIRED dmc_run
-      DEPENDS "bmpc-train: resume" PASS_REGULAR_EXPRESSION "pendulum-swingup +bmpc +MPC +1 +0 .*wrote .*curves.png")
+    set_tests_properties("plot_curves: learning curve PNG" PROPERTIES FIXTURES_REQUIRED "dmc_run;dmc_resumed"
+      PASS_REGULAR_EXPRESSION "pendulum-swingup +bmpc +MPC +1 +0 .*wrote .*curves.png")
     add_test(NAME "plot_curves: seeds aggregated with a 95% band" COMMAND ${SYSTEM_PYTHON3}
       ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1
       ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2 --out ${run_dir}_sweep/curves.png)
