@@ -24,12 +24,12 @@ HEADING = "## Returns at 100k steps"
 
 
 def table_rows(markdown):
-    """The cells of each data row of the table under HEADING."""
+    """The cells of each data row of the first table under HEADING."""
     text = markdown.split(HEADING, 1)[1]
     rows = []
     for line in text.splitlines()[1:]:
-        if line.startswith("## "):
-            break
+        if line.startswith("#") or (rows and not line.startswith("|")):
+            break  # the end of the section, or of its first table
         if line.startswith("|") and not line.startswith("|---"):
             rows.append([c.strip().replace("**", "") for c in line.strip().strip("|").split("|")])
     if len(rows) < 2:

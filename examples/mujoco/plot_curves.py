@@ -6,8 +6,8 @@ steps, one colour per run, and the published BMPC and TD-MPC2 returns of the sam
 at 100k, 500k and 1M steps (Wang et al., ICLR 2025, repository results file
 data_dmc_all_1M.json) as reference markers. Runs of the same task and recipe (seeds)
 are aggregated: the mean across seeds with its 95 % confidence band (Student's t) at
-the steps every seed has reached; a table of the final means with their intervals is
-printed.
+the steps every seed has reached, with each seed as a thin line; a table of the final
+means with their intervals is printed.
 
     plot_curves.py RUN_DIR_OR_CSV [...] --out curves.png [--task NAME] [--max-steps N]
                    [--gap gap.png] [--markdown table.md]
@@ -166,6 +166,8 @@ def main():
                         label=f"{group_task or 'run'} {recipe}, {len(members)} seeds: {name} policy (mean, 95% CI)")
                 ax.fill_between(common, [lo for _, lo, _ in stats], [hi for _, _, hi in stats], color=c,
                                 alpha=0.15 if name == "MPC" else 0.08, linewidth=0)
+                for m in members:  # each seed, thin: with few seeds the band alone says little
+                    ax.plot(m[2], m[column], style.rstrip("os"), color=c, linewidth=0.6, alpha=0.45)
         for name, at in curves.items():
             mean, lo, hi = mean_ci(at[-1])
             table.append((group_task or "?", recipe, name, len(members), common[-1], mean, lo, hi))
@@ -197,23 +199,33 @@ def main():
 
 
 def plot_gap(runs, out):
-    """The network policy's return minus the MPC policy's at every evaluation, per run."""
-    fig, ax = plt.subplots(figsize=(7, 4))
+    """The network policy's return minus the MPC policy's at every evaluation: one panel
+    per task, one line per run, coloured by recipe."""
+    tasks = list(dict.fromkeys(task or label for label, task, *_ in runs))
+    cols = min(len(tasks), 3)
+    rows = (len(tasks) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 2.9 * rows + 0.5), sharey=True, squeeze=False)
     colours = {"bmpc": "tab:blue", "tdmpc2": "tab:red"}
     seen = set()
-    for label, task, steps, mpc, policy, recipe, _ in runs:
-        c = colours.get(recipe, "tab:gray")
-        name = f"{recipe}" if recipe not in seen else None
-        seen.add(recipe)
-        ax.plot(steps, [p - m for m, p in zip(mpc, policy)], "-o", color=c, markersize=3, alpha=0.8,
-                label=name)
-        ax.annotate(task or label, (steps[-1], policy[-1] - mpc[-1]), fontsize=6, color=c)
-    ax.axhline(0, color="black", linewidth=0.8)
-    ax.set_xlabel("agent steps (action repeat 2)")
-    ax.set_ylabel("network policy − MPC policy (return)")
-    ax.set_title("How far the network policy is from its planner")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    for i, task in enumerate(tasks):
+        ax = axes[i // cols][i % cols]
+        for label, run_task, steps, mpc, policy, recipe, _ in runs:
+            if (run_task or label) != task:
+                continue
+            ax.plot(steps, [p - m for m, p in zip(mpc, policy)], "-o", color=colours.get(recipe, "tab:gray"),
+                    markersize=2.5, linewidth=1, alpha=0.8, label=recipe if recipe not in seen else None)
+            seen.add(recipe)
+        ax.axhline(0, color="black", linewidth=0.8)
+        ax.set_title(task, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7)
+        ax.set_xlabel("agent steps", fontsize=8)
+        if i % cols == 0:
+            ax.set_ylabel("network − MPC return", fontsize=8)
+    for j in range(len(tasks), rows * cols):
+        axes[j // cols][j % cols].set_visible(False)
+    fig.suptitle("How far the network policy is from its planner (one line per run)", fontsize=10)
+    fig.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     print(f"wrote {out}")
