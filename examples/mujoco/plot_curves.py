@@ -74,7 +74,8 @@ def mean_ci(values):
 
 def read_run(path):
     """Returns (label, task, steps, mpc, policy, recipe, extra) of one run folder or metrics.csv;
-    extra holds the evaluation stds, the wall time and the last step."""
+    extra holds the evaluation stds, the wall time, the last step, the processes, the
+    preset and the seed."""
     csv_path = os.path.join(path, "metrics.csv") if os.path.isdir(path) else path
     folder = os.path.dirname(os.path.abspath(csv_path))
     # A run folder's name, or a copied CSV's stem (docs/results/<task>-<recipe>-<preset>-s<seed>.csv).
