@@ -247,6 +247,10 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
       "sed 's/878.6\\*\\* ± 0.3/878.7** ± 0.3/' ${results_docs}/results.md > ${run_dir}_results.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_results.md ${results_docs}/results")
     set_tests_properties("check_results: a changed number is found" PROPERTIES
       PASS_REGULAR_EXPRESSION "'MPC, last' reads '878.7 ± 0.3', the CSVs give '878.6 ± 0.3'")
+    add_test(NAME "check_results: a changed wall time is found" COMMAND bash -c
+      "sed 's/| 2.3 h | 12.2 |/| 2.4 h | 12.2 |/' ${results_docs}/results.md > ${run_dir}_results_time.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_results_time.md ${results_docs}/results")
+    set_tests_properties("check_results: a changed wall time is found" PROPERTIES
+      PASS_REGULAR_EXPRESSION "time, cartpole-swingup-bmpc-cpu-s1, .*'wall time' reads '2.4 h', the CSVs give '2.3 h'")
     add_test(NAME "plot_curves: learning curve PNG" COMMAND ${SYSTEM_PYTHON3}
       ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir} ${run_dir}_resumed --out ${run_dir}/curves.png)
     set_tests_properties("plot_curves: learning curve PNG" PROPERTIES FIXTURES_REQUIRED "dmc_run;dmc_resumed"
@@ -265,13 +269,14 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
         FIXTURES_REQUIRED "dmc_sweep;dmc_tdmpc2" PASS_REGULAR_EXPRESSION
         "wrote .*gap.png.*\\| pendulum-swingup \\| bmpc \\| cpu \\| 1, 2 \\| 500 \\| [0-9.]+ \\[[0-9.-]+, [0-9.-]+\\] \\|.*\\| 794.7 \\| 611.6 \\|.*\\| pendulum-swingup \\| tdmpc2 \\| cpu \\| 1 \\| 1,000 \\| [0-9.]+ ± [0-9.]+ \\|")
     endif()
-    # The table plot_curves.py writes is the one check_results.py reads: two seeds' row
-    # recomputed from their run folders, and found wrong once its interval is changed.
+    # The tables plot_curves.py writes are the ones check_results.py reads: two seeds' row
+    # and their times recomputed from their run folders, the row found wrong once its
+    # interval is changed.
     add_test(NAME "check_results: a two-seed row from plot_curves.py agrees with its runs" COMMAND bash -c
-      "${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1 ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2 --out ${run_dir}_sweep/two.png --markdown ${run_dir}_sweep/two.md && (echo '## Returns at 100k steps' && sed '/^$/q' ${run_dir}_sweep/two.md) > ${run_dir}_sweep/two_results.md && ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_sweep/two_results.md ${run_dir}_sweep && sed -i 's/ \\[/ [1/' ${run_dir}_sweep/two_results.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_sweep/two_results.md ${run_dir}_sweep")
+      "${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1 ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2 --out ${run_dir}_sweep/two.png --markdown ${run_dir}_sweep/two.md && (echo '## Returns at 100k steps' && sed '/^$/q' ${run_dir}_sweep/two.md && echo '## Time' && sed '1,/^$/d' ${run_dir}_sweep/two.md) > ${run_dir}_sweep/two_results.md && ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_sweep/two_results.md ${run_dir}_sweep && sed -i 's/ \\[/ [1/' ${run_dir}_sweep/two_results.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_sweep/two_results.md ${run_dir}_sweep")
     set_tests_properties("check_results: a two-seed row from plot_curves.py agrees with its runs" PROPERTIES
       FIXTURES_REQUIRED dmc_sweep PASS_REGULAR_EXPRESSION
-      "all 1 rows agree with their CSVs.*'MPC, last' reads '[0-9.]+ \\[1[0-9.-]+, [0-9.-]+\\]', the CSVs give")
+      "all 1 rows agree with their CSVs, and all 2 rows of the time table.*'MPC, last' reads '[0-9.]+ \\[1[0-9.-]+, [0-9.-]+\\]', the CSVs give")
   endif()
 endif()
 bmpc_label_folder_tests(mujoco)

@@ -1,13 +1,16 @@
 #!/usr/bin/python3
-"""Checks the returns table of docs/results.md against the metrics CSVs it is made from.
+"""Checks the returns and time tables of docs/results.md against the metrics CSVs they are
+made from.
 
 Every row of the table "Returns at 100k steps" names a task, recipe, preset and seeds
 ("1, 2"); its numbers are recomputed from docs/results/<task>-<recipe>-<preset>-s<seed>.csv
 with plot_curves.py's reader and row maker (results_cells): the steps trained, the last
 evaluation of each policy (one seed: mean ± standard deviation over its episodes;
 several: the mean across seeds with its 95 % interval), the best evaluation of each (and
-its step), and the published BMPC and TD-MPC2 means at 100k. Prints the rows checked;
-exits 1 naming each cell that disagrees.
+its step), and the published BMPC and TD-MPC2 means at 100k. Every row of the first
+table under "## Time" names a run (<task>-<recipe>-<preset>-s<seed>); its wall time and
+rates are recomputed from the same CSV (time_cells). Prints the rows checked; exits 1
+naming each cell that disagrees.
 
     check_results.py docs/results.md docs/results
 
@@ -18,14 +21,17 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from plot_curves import TABLE_HEADER, read_run, results_cells  # noqa: E402
+from plot_curves import TABLE_HEADER, TIME_HEADER, read_run, results_cells, time_cells  # noqa: E402
 
 HEADING = "## Returns at 100k steps"
+TIME_HEADING = "## Time"
 
 
-def table_rows(markdown):
-    """The cells of each data row of the first table under HEADING."""
-    text = markdown.split(HEADING, 1)[1]
+def table_rows(markdown, heading):
+    """The cells of each data row of the first table under `heading`."""
+    if heading not in markdown:
+        sys.exit(f"error: no section '{heading}'")
+    text = markdown.split(heading, 1)[1]
     rows = []
     for line in text.splitlines()[1:]:
         if line.startswith("#") or (rows and not line.startswith("|")):
@@ -33,8 +39,18 @@ def table_rows(markdown):
         if line.startswith("|") and not line.startswith("|---"):
             rows.append([c.strip().replace("**", "") for c in line.strip().strip("|").split("|")])
     if len(rows) < 2:
-        sys.exit(f"error: no table under '{HEADING}'")
+        sys.exit(f"error: no table under '{heading}'")
     return rows[0], rows[1:]
+
+
+def run_csv(csv_dir, name):
+    """The metrics of run `name`: a copied CSV (docs/results/) or a run folder of
+    bmpc-train or sweep.sh."""
+    base = os.path.join(csv_dir, name)
+    path = next((p for p in (base + ".csv", os.path.join(base, "metrics.csv")) if os.path.exists(p)), None)
+    if path is None:
+        sys.exit(f"error: {base}.csv (the CSV of {name}) is missing")
+    return read_run(path)
 
 
 def expected(cells, csv_dir):
@@ -44,35 +60,39 @@ def expected(cells, csv_dir):
     for seed in seeds.split(","):
         if not seed.strip().isdigit():
             sys.exit(f"error: the seeds of {task} read '{seeds}', not a list like '1, 2'")
-        name = os.path.join(csv_dir, f"{task}-{recipe}-{preset}-s{seed.strip()}")
-        # A copied CSV (docs/results/) or a run folder of bmpc-train or sweep.sh.
-        path = next((p for p in (name + ".csv", os.path.join(name, "metrics.csv")) if os.path.exists(p)), None)
-        if path is None:
-            sys.exit(f"error: {name}.csv (the CSV of {task}, {recipe}, seed {seed.strip()}) is missing")
-        members.append(read_run(path))
+        members.append(run_csv(csv_dir, f"{task}-{recipe}-{preset}-s{seed.strip()}"))
     return results_cells(members)
+
+
+def check(header, rows, columns, want_of, what):
+    """Compares every row with the cells `want_of` recomputes; returns the cells that disagree."""
+    if tuple(header) != columns:
+        sys.exit(f"error: the {what} table's columns are {header}, not {list(columns)}")
+    wrong = 0
+    for cells in rows:
+        want = want_of(cells)
+        if len(cells) != len(want):
+            sys.exit(f"error: the {what} row of {cells[0]} has {len(cells)} cells, not {len(want)}")
+        for name, have, should in zip(header, cells, want):
+            if have != should:
+                print(f"{what}, {', '.join(cells[:4])}: '{name}' reads '{have}', the CSVs give '{should}'")
+                wrong += 1
+        print(f"checked {what} row {', '.join(cells[:4])}: " + " | ".join(want[4:]))
+    return wrong
 
 
 def main():
     if len(sys.argv) != 3:
         sys.exit(__doc__)
     with open(sys.argv[1]) as f:
-        header, rows = table_rows(f.read())
-    if tuple(header) != TABLE_HEADER:
-        sys.exit(f"error: the table's columns are {header}, not {list(TABLE_HEADER)}")
-    wrong = 0
-    for cells in rows:
-        want = expected(cells, sys.argv[2])
-        if len(cells) != len(want):
-            sys.exit(f"error: the row of {cells[0]} has {len(cells)} cells, not {len(want)}")
-        for name, have, should in zip(header, cells, want):
-            if have != should:
-                print(f"{', '.join(cells[:4])}: '{name}' reads '{have}', the CSVs give '{should}'")
-                wrong += 1
-        print(f"checked {', '.join(cells[:4])}: " + " | ".join(want[4:]))
+        markdown = f.read()
+    header, rows = table_rows(markdown, HEADING)
+    wrong = check(header, rows, TABLE_HEADER, lambda cells: expected(cells, sys.argv[2]), "returns")
+    time_header, time_rows = table_rows(markdown, TIME_HEADING)
+    wrong += check(time_header, time_rows, TIME_HEADER, lambda cells: time_cells(run_csv(sys.argv[2], cells[0])), "time")
     if wrong:
         sys.exit(1)
-    print(f"all {len(rows)} rows agree with their CSVs")
+    print(f"all {len(rows)} rows agree with their CSVs, and all {len(time_rows)} rows of the time table")
 
 
 if __name__ == "__main__":

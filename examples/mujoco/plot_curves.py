@@ -260,10 +260,22 @@ def results_cells(members):
                                   for name in ("BMPC", "TD-MPC2")]
 
 
+TIME_HEADER = ("run", "steps", "wall time", "steps/s", "processes", "steps/s of each process")
+
+
+def time_cells(run):
+    """The cells of one row of the time table: the run's wall time over all of its
+    processes, its mean rate and the rate of each process."""
+    label, *_, extra = run
+    wall = extra["wall_s"]
+    rate = f"{extra['last_step'] / wall:.1f}" if wall > 0 else "?"
+    each = ", ".join(f"{(last - first) / w:.1f}" if w > 0 else "?" for first, last, w in extra["processes"])
+    hours = f"{wall / 3600:.1f} h" if wall >= 3600 else f"{wall / 60:.1f} min"
+    return [label, f"{extra['last_step']:,}", hours, rate, str(len(extra["processes"])), each]
+
+
 def write_markdown(groups, out):
     """The results table, one row per task, recipe and preset, and the time of every run."""
-    def hours(s):
-        return f"{s / 3600:.1f} h" if s >= 3600 else f"{s / 60:.1f} min"
     rows = {}
     for members in groups.values():
         for m in members:  # groups are by task and recipe; rows also by preset
@@ -272,13 +284,8 @@ def write_markdown(groups, out):
     for members in rows.values():
         members.sort(key=lambda m: m[6]["seed"])
         lines.append("| " + " | ".join(results_cells(members)) + " |")
-    lines += ["", "| run | steps | wall time | steps/s | processes | steps/s of each process |", "|---|---|---|---|---|---|"]
-    for members in rows.values():
-        for label, *_, extra in members:
-            rate = f"{extra['last_step'] / extra['wall_s']:.1f}" if extra["wall_s"] > 0 else "?"
-            each = ", ".join(f"{(last - first) / wall:.1f}" if wall > 0 else "?" for first, last, wall in extra["processes"])
-            lines.append(f"| {label} | {extra['last_step']:,} | {hours(extra['wall_s'])} | {rate} | "
-                         f"{len(extra['processes'])} | {each} |")
+    lines += ["", "| " + " | ".join(TIME_HEADER) + " |", "|" + "---|" * len(TIME_HEADER)]
+    lines += ["| " + " | ".join(time_cells(m)) + " |" for members in rows.values() for m in members]
     with open(out, "w") as f:
         f.write("\n".join(lines) + "\n")
     print(f"wrote {out}")
