@@ -65,7 +65,7 @@ def expected(cells, csv_dir):
 
 
 def check(header, rows, columns, want_of, what):
-    """Compares every row with the cells `want_of` recomputes; returns the cells that disagree."""
+    """Compares every row with the cells `want_of` recomputes; returns how many cells disagree (each is printed)."""
     if tuple(header) != columns:
         sys.exit(f"error: the {what} table's columns are {header}, not {list(columns)}")
     wrong = 0
