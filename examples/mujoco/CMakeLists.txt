@@ -246,7 +246,7 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     add_test(NAME "check_results: a changed number is found" COMMAND bash -c
       "sed 's/980.9\\*\\* ± 12.8/980.8** ± 12.8/' ${results_docs}/results.md > ${run_dir}_results.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_results.md ${results_docs}/results")
     set_tests_properties("check_results: a changed number is found" PROPERTIES
-      PASS_REGULAR_EXPRESSION "'MPC, last' reads '878.7 ± 0.3', the CSVs give '878.6 ± 0.3'")
+      PASS_REGULAR_EXPRESSION "'MPC, last' reads '980.8 ± 12.8', the CSVs give '980.9 ± 12.8'")
     add_test(NAME "check_results: a changed wall time is found" COMMAND bash -c
       "sed 's/| 2.3 h | 12.2 |/| 2.4 h | 12.2 |/' ${results_docs}/results.md > ${run_dir}_results_time.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_results_time.md ${results_docs}/results")
     set_tests_properties("check_results: a changed wall time is found" PROPERTIES
