@@ -63,7 +63,7 @@ run_one() {  # task seed
   local dir="$out/$1-$recipe-$preset-s$2" resume=()
   [ -f "$dir/checkpoint.bin" ] && resume=(--resume "$dir/checkpoint.bin")
   echo "== $1 seed $2 -> $dir (${resume[*]:-new run}; log $dir.log)"
-  "${nice[@]}" "$train" --task "$1" --recipe "$recipe" --preset "$preset" --seed "$2" --steps "$steps" \
+  exec "${nice[@]}" "$train" --task "$1" --recipe "$recipe" --preset "$preset" --seed "$2" --steps "$steps" \
     --threads "$threads" --out "$dir" "${resume[@]}" "${extra[@]}" > "$dir.log" 2>&1
 }
 failed=0
