@@ -2,8 +2,8 @@
 # Runs bmpc-train over a set of tasks and seeds, one after another or side by side, each
 # run in out/sweep/<task>-<recipe>-<preset>-s<seed>. Rerunning the same command resumes:
 # a finished run is skipped, an interrupted one continues from its checkpoint (exactly:
-# docs/reliability.md), a run not started yet starts. Ctrl-C stops every running run at
-# its episode end with a checkpoint.
+# docs/reliability.md), a run not started yet starts. Ctrl-C or a SIGTERM to the sweep
+# stops every running run at its episode end with a checkpoint.
 #
 #   bash scripts/sweep.sh --task cartpole-swingup --seeds 1-3 --steps 100000
 #   bash scripts/sweep.sh --task pendulum-swingup --task reacher-easy --seeds 1,2 --parallel 2 -- --planner.iterations 4
