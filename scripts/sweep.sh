@@ -3,7 +3,8 @@
 # run in out/sweep/<task>-<recipe>-<preset>-s<seed>. Rerunning the same command resumes:
 # a finished run is skipped, an interrupted one continues from its checkpoint (exactly:
 # docs/reliability.md), a run not started yet starts. Ctrl-C or a SIGTERM to the sweep
-# stops every running run at its episode end with a checkpoint.
+# stops every running run at its episode end with a checkpoint (tested by
+# examples/mujoco/tests/sweep_stop.sh).
 #
 #   bash scripts/sweep.sh --task cartpole-swingup --seeds 1-3 --steps 100000
 #   bash scripts/sweep.sh --task pendulum-swingup --task reacher-easy --seeds 1,2 --parallel 2 -- --planner.iterations 4

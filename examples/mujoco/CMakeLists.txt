@@ -180,6 +180,10 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     "export BMPC_SWEEP_TRAIN=$<TARGET_FILE:bmpc-train> && rm -rf ${run_dir}_sweep && for i in 1 2; do bash ${PROJECT_SOURCE_DIR}/scripts/sweep.sh --task pendulum-swingup --seeds 1-2 --parallel 2 --steps 500 --out ${run_dir}_sweep -- --seed-steps 500 --eval-episodes 1 --eval-every 500 ${light_text} || exit 1; done && test -f ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2/checkpoint.bin && grep -q 'this run of 500 steps is complete' ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1.log && grep -q 'this run of 500 steps is complete' ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2.log && echo PASS")
   set_tests_properties("sweep.sh: two seeds side by side, resumable" PROPERTIES PASS_REGULAR_EXPRESSION "PASS"
     FIXTURES_SETUP dmc_sweep)
+  add_test(NAME "sweep.sh: a SIGTERM stops its runs with a checkpoint"
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/sweep_stop.sh ${PROJECT_SOURCE_DIR}/scripts/sweep.sh
+      $<TARGET_FILE:bmpc-train> ${run_dir}_sweep_stop)
+  set_tests_properties("sweep.sh: a SIGTERM stops its runs with a checkpoint" PROPERTIES PASS_REGULAR_EXPRESSION "PASS")
   if(TARGET bmpc_mpi)
     # One agent on 2 processes, twice, and stopped and resumed: identical files; the
     # ranks' weights are checked equal at the start, at every resume and every 200 updates.
