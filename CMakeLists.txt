@@ -14,7 +14,7 @@ endif()
 option(BMPC_BUILD_TESTS "Build the bmpc unit tests" ${bmpc_is_top_level})
 option(BMPC_BUILD_EXAMPLES "Build the bmpc examples" ${bmpc_is_top_level})
 option(BMPC_BUILD_BENCHMARKS "Build the bmpc benchmarks" ${bmpc_is_top_level})
-option(BMPC_NATIVE "Compile the tests, examples and benchmarks with -march=native (-O3; the tests -O2)" ON)
+option(BMPC_NATIVE "Compile the tests, examples and benchmarks with -march=native (OFF: for another computer)" ON)
 option(BMPC_INSTALL "Generate the install target" ${bmpc_is_top_level})
 option(BMPC_SANITIZE "Build everything here with AddressSanitizer, UndefinedBehaviorSanitizer and Eigen's assertions" OFF)
 option(BMPC_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
@@ -24,7 +24,11 @@ if(bmpc_is_top_level AND NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
-find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+include(cmake/packages.cmake)
+find_package(Eigen3 3.4 NO_MODULE QUIET)
+if(NOT Eigen3_FOUND)
+  message(FATAL_ERROR "bmpc: Eigen 3.4 not found, the library's one dependency. Debian: apt-get install ${bmpc_packages_core}")
+endif()
 include(GNUInstallDirs)
 
 add_library(bmpc INTERFACE)
@@ -66,7 +70,8 @@ add_library(bmpc_build_options INTERFACE)
 set(bmpc_old_gcc "$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>")
 target_compile_options(bmpc_build_options INTERFACE
   "$<${bmpc_old_gcc}:-Wno-stringop-overflow;-Wno-array-bounds;-Wno-aggressive-loop-optimizations;-Wno-maybe-uninitialized;-Wno-uninitialized>")
-# They run where they are built: use the whole instruction set (AVX-512 here is 4x SSE2).
+# They run where they are built (BMPC_NATIVE): use the whole instruction set (AVX-512
+# here is 4x SSE2).
 # -O3 for the programs, examples and benchmarks (what a user runs and measures: -O2 plans
 # about a fifth slower). The test programs (target property BMPC_TEST_PROGRAM) build at
 # -O2, which compiles an agent in two thirds of the time; the sanitizer build checks
@@ -81,10 +86,12 @@ if(BMPC_SANITIZE)
   set(bmpc_program_optimization -O1)
   set(bmpc_test_optimization -O1)
 endif()
+target_compile_options(bmpc_build_options INTERFACE
+  "$<IF:$<BOOL:$<TARGET_PROPERTY:BMPC_TEST_PROGRAM>>,${bmpc_test_optimization},${bmpc_program_optimization}>")
+# A binary for another computer (a robot's, docs/deployment.md): BMPC_NATIVE=OFF, and
+# that computer's CPU in CMAKE_CXX_FLAGS (e.g. -mcpu=cortex-a78ae).
 if(BMPC_NATIVE)
-  target_compile_options(bmpc_build_options INTERFACE
-    "$<IF:$<BOOL:$<TARGET_PROPERTY:BMPC_TEST_PROGRAM>>,${bmpc_test_optimization},${bmpc_program_optimization}>"
-    -march=native)
+  target_compile_options(bmpc_build_options INTERFACE -march=native)
 endif()
 
 # Every target of this project, the MuJoCo tasks included: any error stops the program
@@ -118,7 +125,7 @@ if(NOT BMPC_KERNELS STREQUAL "eigen")
       Threads::Threads ${CMAKE_DL_LIBS} m)
     target_compile_definitions(bmpc_build_options INTERFACE BMPC_WITH_LIBXSMM=1)
   elseif(BMPC_KERNELS STREQUAL "libxsmm")
-    message(FATAL_ERROR "BMPC_KERNELS=libxsmm: libxsmm was not found (Debian: apt-get install libxsmm-dev)")
+    message(FATAL_ERROR "BMPC_KERNELS=libxsmm: libxsmm was not found (Debian: apt-get install ${bmpc_packages_kernels})")
   endif()
 endif()
 message(STATUS "bmpc: layer products with ${bmpc_kernels}")
@@ -131,25 +138,17 @@ function(bmpc_label_folder_tests label)
   endif()
 endfunction()
 
-# The optional parts find what they need beyond Eigen and are left out, with a message,
-# when it is missing: a plain configure needs Eigen only (docs/getting-started.md).
-# BMPC_REQUIRE_ALL (the test script's) makes a missing dependency an error instead.
-macro(bmpc_find_optional package)
-  find_package(${package} ${ARGN} QUIET)
-  if(NOT ${package}_FOUND)
-    if(BMPC_REQUIRE_ALL)
-      message(FATAL_ERROR "bmpc: ${package} not found (BMPC_REQUIRE_ALL is on)")
-    endif()
-    message(STATUS "bmpc: ${package} not found: the parts that need it are left out")
-  endif()
-endmacro()
+# The optional parts find what they need beyond Eigen (cmake/packages.cmake) and are
+# left out, with a message naming the Debian packages, when it is missing: a plain
+# configure needs Eigen only (docs/getting-started.md). BMPC_REQUIRE_ALL (the scripts')
+# makes a missing dependency of a part that is switched on an error instead.
 
 # Training across processes (docs/distributed.md): bmpc/distributed/mpi.hpp and the
 # programs' MPI mode, where MPI is found (Debian: libopenmpi-dev). Not in the sanitizer
 # build: OpenMPI's own allocations would trip LeakSanitizer.
 option(BMPC_MPI "Build the MPI parts where MPI is found" ON)
 if(BMPC_MPI AND NOT BMPC_SANITIZE AND (BMPC_BUILD_TESTS OR BMPC_BUILD_EXAMPLES))
-  bmpc_find_optional(MPI COMPONENTS CXX)
+  bmpc_find_optional(mpi MPI COMPONENTS CXX)
   if(MPI_CXX_FOUND)
     add_library(bmpc_mpi INTERFACE)
     add_library(bmpc::mpi ALIAS bmpc_mpi)
@@ -166,14 +165,14 @@ if(BMPC_BUILD_EXAMPLES)
   add_subdirectory(examples)
 endif()
 if(BMPC_BUILD_TESTS)
-  bmpc_find_optional(Catch2 2.13)
-  bmpc_find_optional(nlohmann_json 3)
+  bmpc_find_optional(tests Catch2 2.13)
+  bmpc_find_optional(tests nlohmann_json 3)
   if(Catch2_FOUND AND nlohmann_json_FOUND)
     add_subdirectory(tests)
   endif()
 endif()
 if(BMPC_BUILD_BENCHMARKS)
-  bmpc_find_optional(benchmark)
+  bmpc_find_optional(benchmarks benchmark)
   if(benchmark_FOUND)
     add_subdirectory(benchmarks)
   endif()

@@ -4,7 +4,7 @@
 # own tests there. It keeps the MuJoCo tasks and their tests.
 # They parse their command lines with CLI11 (Debian: libcli11-dev); without it they are
 # left out, and the library and its tests build as before.
-bmpc_find_optional(CLI11 CONFIG)
+bmpc_find_optional(examples CLI11 CONFIG)
 if(CLI11_FOUND)
   # CLI11 and command_line.hpp: every program's parsing and exit codes.
   add_library(bmpc_example_cli INTERFACE)
@@ -61,7 +61,7 @@ bmpc_label_folder_tests(example)
 # DeepMind Control tasks in MuJoCo, and the bmpc-train / bmpc-eval programs.
 option(BMPC_BUILD_MUJOCO "Build the MuJoCo tasks and bmpc-train / bmpc-eval (needs libmujoco-dev)" ON)
 if(BMPC_BUILD_MUJOCO)
-  bmpc_find_optional(mujoco 2.2 CONFIG)
+  bmpc_find_optional(mujoco mujoco 2.2 CONFIG)
 endif()
 if(BMPC_BUILD_MUJOCO AND mujoco_FOUND)
   add_subdirectory(mujoco)

@@ -5,11 +5,10 @@
 : "${BMPC_BUILD_DIR:=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/build/main}"
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 
-bmpc_require_packages
+bmpc_require "${BMPC_TRAIN_PARTS[@]}"
 # The cpu preset for every task size (the other presets: -DBMPC_DMC_PRESETS="cpu;small;1m;5m").
-bmpc_build -DBMPC_REQUIRE_ALL=ON -DBMPC_BUILD_TESTS=OFF -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF \
-  -DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_SIZES="3x1;5x1;6x1;6x2;9x2;8x2;17x6;24x6;15x4" -DBMPC_DMC_RECIPES=bmpc \
-  -- bmpc-train bmpc-eval
+bmpc_build "${BMPC_TRAIN_OPTIONS[@]}" -DBMPC_DMC_PRESETS=cpu -DBMPC_DMC_RECIPES=bmpc -- bmpc-train bmpc-eval
+if [ "$BMPC_CONFIGURE_ONLY" = 1 ]; then exit 0; fi
 out="$BMPC_ROOT/out/cartpole-swingup"
 echo "== training BMPC on cartpole-swingup (returns 0-1000; random actions score about 25)"
 "$BMPC_BUILD_DIR/examples/mujoco/bmpc-train" --task cartpole-swingup --preset cpu --threads 2 \

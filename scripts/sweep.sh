@@ -50,10 +50,8 @@ threads=$(( BMPC_JOBS / parallel > 0 ? BMPC_JOBS / parallel : 1 ))
 # BMPC_SWEEP_TRAIN: a bmpc-train already built (the test suite's); otherwise build one.
 train="${BMPC_SWEEP_TRAIN:-}"
 if [ -z "$train" ]; then
-  bmpc_require_packages
-  bmpc_build -DBMPC_REQUIRE_ALL=ON -DBMPC_BUILD_TESTS=OFF -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF \
-    -DBMPC_DMC_PRESETS="$preset" -DBMPC_DMC_SIZES="3x1;5x1;6x1;6x2;9x2;8x2;17x6;24x6;15x4" -DBMPC_DMC_RECIPES="$recipe" \
-    -- bmpc-train bmpc-eval
+  bmpc_require "${BMPC_TRAIN_PARTS[@]}"
+  bmpc_build "${BMPC_TRAIN_OPTIONS[@]}" -DBMPC_DMC_PRESETS="$preset" -DBMPC_DMC_RECIPES="$recipe" -- bmpc-train bmpc-eval
   train="$BMPC_BUILD_DIR/examples/mujoco/bmpc-train"
 fi
 mkdir -p "$out"

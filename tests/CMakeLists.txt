@@ -145,16 +145,12 @@ add_test(NAME "package: install and find_package"
 set_tests_properties("package: install and find_package" PROPERTIES LABELS tooling)
 
 # The API reference builds without a single Doxygen warning.
-find_program(DOXYGEN doxygen)
+bmpc_find_program(tooling DOXYGEN doxygen)
 if(DOXYGEN)
   add_test(NAME "docs: doxygen without warnings"
     COMMAND ${CMAKE_COMMAND} -DDOXYGEN=${DOXYGEN} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
       -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/doxygen -P ${CMAKE_CURRENT_SOURCE_DIR}/doxygen/check.cmake)
   set_tests_properties("docs: doxygen without warnings" PROPERTIES LABELS tooling)
-elseif(BMPC_REQUIRE_ALL)
-  message(FATAL_ERROR "bmpc: doxygen not found (BMPC_REQUIRE_ALL is on)")
-else()
-  message(STATUS "bmpc: doxygen not found: the API reference check is left out")
 endif()
 
 # Its own executable: it replaces the global allocation functions to count them.
@@ -184,6 +180,17 @@ bmpc_add_test(agent_tests unit agent/agent_test.cpp agent/trainer_test.cpp io/co
   agent/recipes_agent_test.cpp agent/episodic_test.cpp)
 bmpc_add_test(deploy_tests unit deploy/deploy_test.cpp)
 target_link_libraries(deploy_tests PRIVATE Threads::Threads)
+# Cross-compiled (scripts/test.sh's aarch64 stage): the files that the host's own
+# deploy_tests writes load here, and act as on the host.
+set(BMPC_HOST_DEPLOY_TESTS "" CACHE FILEPATH "The host build's deploy_tests, when cross-compiling")
+if(CMAKE_CROSSCOMPILING AND BMPC_HOST_DEPLOY_TESTS)
+  set(portable_dir ${CMAKE_CURRENT_BINARY_DIR}/portable_files)
+  string(REPLACE ";" " " emulator "${CMAKE_CROSSCOMPILING_EMULATOR}")
+  add_test(NAME "portable files: a policy file and a checkpoint from the host act the same here" COMMAND bash -c
+    "rm -rf ${portable_dir} && export BMPC_PORTABLE_DIR=${portable_dir} && ${BMPC_HOST_DEPLOY_TESTS} '[.portable-write]' && ${emulator} $<TARGET_FILE:deploy_tests> -s '[.portable-check]'")
+  set_tests_properties("portable files: a policy file and a checkpoint from the host act the same here" PROPERTIES
+    LABELS unit PASS_REGULAR_EXPRESSION "largest difference from the host's numbers: .*All tests passed")
+endif()
 target_link_libraries(agent_tests PRIVATE Threads::Threads)
 # Learning runs only: none of them runs in the sanitizer build.
 if(NOT BMPC_SANITIZE)
@@ -202,7 +209,9 @@ if(TARGET bmpc_dmc)
   endif()
   # The model and data of every task are freed: no leak, no invalid access. valgrind
   # cannot run AVX-512 code, so this build of the task tests is portable.
-  find_program(VALGRIND valgrind)
+  if(bmpc_tooling_checks)
+    bmpc_find_program(tooling VALGRIND valgrind)
+  endif()
   if(VALGRIND AND bmpc_tooling_checks)
     add_executable(mujoco_memory_tests mujoco/tasks_test.cpp $<TARGET_OBJECTS:bmpc_test_main>)
     target_link_libraries(mujoco_memory_tests PRIVATE bmpc_dmc Catch2::Catch2)

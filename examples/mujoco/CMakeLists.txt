@@ -26,9 +26,10 @@ target_compile_definitions(bmpc_dmc PRIVATE BMPC_MUJOCO_SOURCE_MODELS="${CMAKE_C
 # surfaceless platform renders without X or a GPU) and zlib for PNG. Not in the
 # sanitizer build: Mesa's own allocations would trip LeakSanitizer. BMPC_HAVE_RENDER
 # tells the code that links it.
-if(NOT BMPC_SANITIZE)
-  bmpc_find_optional(OpenGL COMPONENTS EGL)
-  bmpc_find_optional(ZLIB)
+option(BMPC_RENDER "Build the headless rendering of the MuJoCo tasks (needs EGL, Mesa and zlib)" ON)
+if(BMPC_RENDER AND NOT BMPC_SANITIZE)
+  bmpc_find_optional(render OpenGL COMPONENTS EGL)
+  bmpc_find_optional(render ZLIB)
   if(TARGET OpenGL::EGL AND ZLIB_FOUND)
     add_library(bmpc_dmc_render STATIC render/renderer.cpp render/image.cpp render/video.cpp)
     # zlib public: the tests decode the PNG files with it.
@@ -223,8 +224,17 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     set_tests_properties("bmpc-eval: a tdmpc2 checkpoint" PROPERTIES FIXTURES_REQUIRED dmc_tdmpc2
       PASS_REGULAR_EXPRESSION "at step 1000 .*MPC policy: mean")
   endif()
-  find_program(SYSTEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
-  find_program(FFPROBE ffprobe)
+  bmpc_find_program(plots SYSTEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
+  if(SYSTEM_PYTHON3)
+    execute_process(COMMAND ${SYSTEM_PYTHON3} -c "import matplotlib" RESULT_VARIABLE no_matplotlib OUTPUT_QUIET ERROR_QUIET)
+    if(no_matplotlib)
+      bmpc_part_missing(plots "Python's matplotlib")
+      unset(SYSTEM_PYTHON3 CACHE)
+    endif()
+  endif()
+  if(TARGET bmpc_dmc_render)
+    bmpc_find_program(video FFPROBE ffprobe)
+  endif()
   if(TARGET bmpc_dmc_render AND FFPROBE AND SYSTEM_PYTHON3)
     # Headless video of a checkpoint's episode: 500 steps and the reset give 501 frames;
     # the filmstrip holds 6 frames of 64 px with 4 px gaps.

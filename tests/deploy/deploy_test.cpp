@@ -5,7 +5,12 @@
 #include <catch2/catch.hpp>
 
 #include <filesystem>
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
 #include <fstream>
+#include <string>
+#include <vector>
 
 #include "bmpc/agent.hpp"
 #include "bmpc/deploy.hpp"
@@ -167,4 +172,71 @@ TEST_CASE("a checkpoint records the run's configuration and the task", "[deploy]
   const std::string toml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   CHECK_THAT(toml, Contains("[agent]\nrecipe = \"bmpc\"\n") && Contains("\nmodel.discount = 0.95\n") &&
                        Contains("[trainer]\ntask = \"point-mass\"\n"));
+}
+
+// Files written on one machine act the same on another (docs/deployment.md, "An ARM
+// computer"): the host's build writes a policy file, a checkpoint and the actions it
+// takes from them; an aarch64 build, under qemu, loads the files and acts. The two are
+// run in turn by the ctest test "portable files" of the aarch64 build (tests/CMakeLists.txt),
+// with the folder in BMPC_PORTABLE_DIR; hidden, they run nowhere else.
+namespace {
+fs::path portable_dir() {
+  const char* dir = std::getenv("BMPC_PORTABLE_DIR");
+  if (dir == nullptr) FAIL("BMPC_PORTABLE_DIR names the folder of the files");
+  return dir;
+}
+
+// The policy's and the planner's actions (and the plan's value) for 8 starts, from a
+// policy file and a checkpoint, in that order: a flat list of numbers.
+std::vector<float> portable_actions(const fs::path& dir) {
+  std::vector<float> out;
+  ThreadPool pool(1);
+  for (const char* name : {"policy.bin", "checkpoint.bin"}) {
+    auto policy = Policy<kDims>::load(dir / name);
+    const auto file = load_model<kDims>(dir / name);
+    Mppi planner(file.model, file.config.planner, pool, 1, 99);
+    for (std::uint64_t seed = 0; seed < 8; ++seed) {
+      const Observation<4> obs = PointMass{}.reset(seed);
+      const auto& a = policy.act(obs);
+      out.insert(out.end(), a.data(), a.data() + a.size());
+      const auto& plan = planner.plan(file.model, obs, {.first_step = true, .noise = Noise::none});
+      out.insert(out.end(), plan.action.data(), plan.action.data() + plan.action.size());
+      out.push_back(static_cast<float>(plan.value));
+    }
+  }
+  return out;
+}
+}  // namespace
+
+TEST_CASE("policy files for another machine are written", "[.portable-write]") {
+  const fs::path dir = portable_dir();
+  fs::create_directories(dir);
+  auto& t = trained();
+  for (const char* name : {"policy.bin", "checkpoint.bin"}) {
+    fs::copy_file(t.dir / name, dir / name, fs::copy_options::overwrite_existing);
+  }
+  std::ofstream out(dir / "actions.txt");
+  for (const float x : portable_actions(dir)) out << std::hexfloat << x << '\n';
+  REQUIRE(out.good());
+}
+
+TEST_CASE("policy files from another machine act the same", "[.portable-check]") {
+  const fs::path dir = portable_dir();
+  std::ifstream in(dir / "actions.txt");
+  REQUIRE(in.good());
+  std::vector<float> expected;
+  for (std::string line; std::getline(in, line);) expected.push_back(std::strtof(line.c_str(), nullptr));
+  const std::vector<float> actual = portable_actions(dir);
+  REQUIRE(actual.size() == expected.size());
+  // Float rounding only: another instruction set contracts other products into FMAs and
+  // sums in other orders (measured: at most 2e-7 on the policy's actions, x86-64 AVX-512
+  // host against aarch64 NEON; the planner's values carry the same relative error).
+  double worst = 0;
+  for (std::size_t i = 0; i < actual.size(); ++i) {
+    INFO("number " << i << ": here " << actual[i] << ", on the host " << expected[i]);
+    const double diff = std::abs(double(actual[i]) - double(expected[i]));
+    worst = std::max(worst, diff / std::max(1.0, std::abs(double(expected[i]))));
+    CHECK(diff <= 1e-4 * std::max(1.0, std::abs(double(expected[i]))));
+  }
+  WARN("largest difference from the host's numbers: " << worst);
 }
