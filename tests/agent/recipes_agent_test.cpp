@@ -11,6 +11,7 @@
 #include "bmpc/agent.hpp"
 #include "bmpc/env/point_mass.hpp"
 #include "support/light_agent.hpp"
+#include "support/seeds.hpp"
 
 using namespace bmpc;
 namespace fs = std::filesystem;
@@ -253,23 +254,29 @@ TEST_CASE("checkpoints of every recipe round-trip exactly; another recipe's are 
 
 TEST_CASE("TD-MPC2 learns the point mass in a short run", "[recipes][learning]") {
   // Random actions earn 6.8 over 50-step episodes (tests/env); 1,000 steps of the light
-  // agent with the TD-MPC2 recipe.
+  // agent with the TD-MPC2 recipe. Measured over learner seeds 1-12 on an AMD EPYC
+  // family 26 (AVX-512), libxsmm and Eigen kernels: MPC 25.5-40.2, against 8.6-10.4 with
+  // the model's learning rate 0; 2 of seeds 1-3 must beat random by 15.
   constexpr double kRandomReturn = 6.8;
   constexpr Dims D = recipe_dims(test::kLightDims, Recipe::tdmpc2);
-  AgentConfig config = apply_recipe(light_config(), Recipe::tdmpc2);
-  config.seed_steps = 300;
-  config.batch_size = 64;
-  Agent<D> agent(config, 1000);
-  PointMass train_env, eval_env;
-  TrainerConfig run;
-  run.total_steps = 1000;
-  run.eval_every = 100000;
-  run.eval_episodes = 5;
-  run.progress = nullptr;
-  Trainer trainer(agent, train_env, eval_env, run);
-  trainer.run();
-  const double mpc = trainer.last_eval(ActingPolicy::planner).mean;
-  const double policy = trainer.last_eval(ActingPolicy::network).mean;
-  INFO("MPC " << mpc << ", network policy " << policy);
-  CHECK(mpc > kRandomReturn + 15.0);
+  const auto votes = test::run_seeds(2, 3, [&](std::uint64_t seed, std::ostream& out) {
+    AgentConfig config = apply_recipe(light_config(seed), Recipe::tdmpc2);
+    config.seed_steps = 300;
+    config.batch_size = 64;
+    Agent<D> agent(config, 1000);
+    PointMass train_env, eval_env;
+    TrainerConfig run;
+    run.total_steps = 1000;
+    run.eval_every = 100000;
+    run.eval_episodes = 5;
+    run.progress = nullptr;
+    Trainer trainer(agent, train_env, eval_env, run);
+    trainer.run();
+    const double mpc = trainer.last_eval(ActingPolicy::planner).mean;
+    const double policy = trainer.last_eval(ActingPolicy::network).mean;
+    out << "MPC " << mpc << ", network policy " << policy;
+    return mpc > kRandomReturn + 15.0;
+  });
+  INFO(votes.log);
+  CHECK(votes.passed >= 2);
 }
