@@ -44,7 +44,7 @@ bmpc_part_packages() {
 bmpc_require() {
   bmpc_part_packages "$@"
   local missing=() pkg
-  for pkg in "${BMPC_PART_PACKAGES[@]}"; do
+  for pkg in $(printf '%s\n' "${BMPC_PART_PACKAGES[@]}" | sort -u); do
     if ! dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed"; then
       missing+=("$pkg")
     fi

@@ -30,10 +30,18 @@ set(bmpc_slow_spec "[learning],[slow],[kill]")
 # Each executable compiles as one unity file: its sources mostly instantiate the same
 # agents, which then compile once instead of once per file (an agent is most of a test
 # file's compile time; docs/performance.md, "Build time").
+# Cross-compiled (scripts/test.sh's aarch64 stage), each executable is one ctest test
+# of its quick cases: under the emulator a process start costs seconds, and a fixture
+# shared by a file's cases (a trained agent) minutes.
 function(bmpc_add_test name label)
   add_executable(${name} ${ARGN} $<TARGET_OBJECTS:bmpc_test_main>)
   set_target_properties(${name} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
   target_link_libraries(${name} PRIVATE bmpc_test_options)
+  if(CMAKE_CROSSCOMPILING)
+    add_test(NAME ${name} COMMAND ${name} "~[learning]~[slow]~[kill]")
+    set_tests_properties(${name} PROPERTIES LABELS ${label})
+    return()
+  endif()
   catch_discover_tests(${name} TEST_PREFIX "${name}: " TEST_SPEC "~[learning]~[slow]~[kill]"
     PROPERTIES LABELS ${label})
   if(NOT BMPC_SANITIZE)

@@ -186,22 +186,40 @@ fs::path portable_dir() {
   return dir;
 }
 
-// The policy's and the planner's actions (and the plan's value) for 8 starts, from a
-// policy file and a checkpoint, in that order: a flat list of numbers.
-std::vector<float> portable_actions(const fs::path& dir) {
+// For 8 starts, from a policy file and then a checkpoint: the policy's action, the
+// latent, the next latent, the reward and the value that the loaded model computes, as
+// a flat list of numbers; the planner plans from the loaded model too. Its actions are
+// not compared: MPPI picks elites and then one elite, and where candidates' returns agree
+// to rounding (as in this briefly trained model), the rounding decides the pick (the
+// planner's action here differs between this machine's libxsmm and Eigen kernels too).
+std::vector<float> portable_numbers(const fs::path& dir) {
   std::vector<float> out;
+  auto put = [&](const auto& m) { out.insert(out.end(), m.data(), m.data() + m.size()); };
   ThreadPool pool(1);
   for (const char* name : {"policy.bin", "checkpoint.bin"}) {
     auto policy = Policy<kDims>::load(dir / name);
     const auto file = load_model<kDims>(dir / name);
-    Mppi planner(file.model, file.config.planner, pool, 1, 99);
+    const auto& model = file.model;
+    auto ws = model.make_workspace(1);
+    Mppi planner(model, file.config.planner, pool, 1, 99);
     for (std::uint64_t seed = 0; seed < 8; ++seed) {
       const Observation<4> obs = PointMass{}.reset(seed);
-      const auto& a = policy.act(obs);
-      out.insert(out.end(), a.data(), a.data() + a.size());
-      const auto& plan = planner.plan(file.model, obs, {.first_step = true, .noise = Noise::none});
-      out.insert(out.end(), plan.action.data(), plan.action.data() + plan.action.size());
-      out.push_back(static_cast<float>(plan.value));
+      const ActionVector<kDims.action> a = policy.act(obs);
+      nn::Batch<float, kDims.latent> z(kDims.latent, 1), z_next(kDims.latent, 1);
+      nn::Batch<float, 1> r(1, 1), v(1, 1);
+      model.encode(obs, z, ws);
+      model.next(z, a, z_next, ws);
+      model.reward(z, a, r, ws);
+      Rng rng(seed);
+      model.value(z_next, v, ws, rng);
+      for (const auto* m : {&z, &z_next}) put(*m);
+      put(a);
+      put(r);
+      put(v);
+      const auto& plan = planner.plan(model, obs, {.first_step = true, .noise = Noise::none});
+      CHECK(plan.action.allFinite());
+      CHECK(plan.action.cwiseAbs().maxCoeff() <= 1.0f);
+      CHECK(plan.iterations == planner.iterations());
     }
   }
   return out;
@@ -216,7 +234,7 @@ TEST_CASE("policy files for another machine are written", "[.portable-write]") {
     fs::copy_file(t.dir / name, dir / name, fs::copy_options::overwrite_existing);
   }
   std::ofstream out(dir / "actions.txt");
-  for (const float x : portable_actions(dir)) out << std::hexfloat << x << '\n';
+  for (const float x : portable_numbers(dir)) out << std::hexfloat << x << '\n';
   REQUIRE(out.good());
 }
 
@@ -226,17 +244,17 @@ TEST_CASE("policy files from another machine act the same", "[.portable-check]")
   REQUIRE(in.good());
   std::vector<float> expected;
   for (std::string line; std::getline(in, line);) expected.push_back(std::strtof(line.c_str(), nullptr));
-  const std::vector<float> actual = portable_actions(dir);
+  const std::vector<float> actual = portable_numbers(dir);
   REQUIRE(actual.size() == expected.size());
   // Float rounding only: another instruction set contracts other products into FMAs and
-  // sums in other orders (measured: at most 2e-7 on the policy's actions, x86-64 AVX-512
-  // host against aarch64 NEON; the planner's values carry the same relative error).
+  // sums in other orders. Measured: at most 1.2e-7 relative, an x86-64 AVX-512 host with
+  // libxsmm against aarch64 NEON with Eigen's kernel; the bound is a hundred times that.
   double worst = 0;
   for (std::size_t i = 0; i < actual.size(); ++i) {
     INFO("number " << i << ": here " << actual[i] << ", on the host " << expected[i]);
     const double diff = std::abs(double(actual[i]) - double(expected[i]));
     worst = std::max(worst, diff / std::max(1.0, std::abs(double(expected[i]))));
-    CHECK(diff <= 1e-4 * std::max(1.0, std::abs(double(expected[i]))));
+    CHECK(diff <= 1e-5 * std::max(1.0, std::abs(double(expected[i]))));
   }
   WARN("largest difference from the host's numbers: " << worst);
 }
