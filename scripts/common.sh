@@ -56,9 +56,11 @@ bmpc_require() {
     exit 1
   fi
   echo "== installing ${missing[*]}"
+  local t0=$SECONDS
   export DEBIAN_FRONTEND=noninteractive
   apt-get update -qq
   apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  echo "== installed ${#missing[@]} packages in $((SECONDS - t0)) s"
 }
 
 # The parts and the configure options of bmpc-train and bmpc-eval (scripts/main.sh,
@@ -76,9 +78,11 @@ bmpc_build() {
   cmake -S "$BMPC_ROOT" -B "$BMPC_BUILD_DIR" -DCMAKE_BUILD_TYPE=Release "${options[@]}" >/dev/null
   if [ "$BMPC_CONFIGURE_ONLY" = 1 ]; then return 0; fi
   echo "== building with $BMPC_JOBS jobs"
+  local t0=$SECONDS
   if [ "${#targets[@]}" -gt 0 ]; then
     cmake --build "$BMPC_BUILD_DIR" -j "$BMPC_JOBS" --target "${targets[@]}"
   else
     cmake --build "$BMPC_BUILD_DIR" -j "$BMPC_JOBS"
   fi
+  echo "== built $BMPC_BUILD_DIR in $((SECONDS - t0)) s"
 }

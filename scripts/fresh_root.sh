@@ -11,14 +11,14 @@
 #                                               # a short run, then the whole test suite
 #
 # Options: --commit REV (default HEAD; committed work only), --steps N (main.sh's
-# training steps in the full form, default 1000), --keep (leave the root for a look; it
+# training steps in the full form, default 1500, after a seed phase of 500), --keep (leave the root for a look; it
 # is removed with `umount -R ROOT/proc ROOT/dev; rm -rf ROOT`), --no-apt-cache (download
 # every package; by default the host's apt archive folder is shared, which saves the
 # downloads and changes nothing else). Needs root, mmdebstrap and git (scripts/packages.txt).
 set -euo pipefail
 
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-mode="" commit=HEAD steps=1000 keep=0 apt_cache=1
+mode="" commit=HEAD steps=1500 keep=0 apt_cache=1
 while [ "$#" -gt 0 ]; do
   case "$1" in
     --configure) mode=configure; shift ;;
@@ -112,8 +112,9 @@ if [ "$mode" = configure ]; then
   step "test.sh: install and configure" inside \
     "BMPC_CONFIGURE_ONLY=1 BMPC_TEST_STAGES='release tooling sanitize fuzz aarch64' bash scripts/test.sh"
 else
+  # A seed phase of 500 steps, so that a short run also pretrains, plans and updates.
   step "main.sh: install, build, train $steps steps" inside \
-    "bash scripts/main.sh --steps $steps --eval-every $steps --eval-episodes 1 --checkpoint-every $steps"
+    "bash scripts/main.sh --steps $steps --seed-steps 500 --eval-every $steps --eval-episodes 1 --checkpoint-every $steps"
   inside "test -s out/cartpole-swingup/metrics.csv && test -s out/cartpole-swingup/curves.png && test -s out/cartpole-swingup/checkpoint.bin"
   step "test.sh: install, build, run every test" inside \
     "BMPC_TEST_STAGES='release tooling sanitize fuzz aarch64' bash scripts/test.sh"

@@ -44,7 +44,9 @@ release=(-DBMPC_REQUIRE_ALL=ON -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=ON -D
 run_stage() {
   if [ "$BMPC_CONFIGURE_ONLY" = 1 ]; then return 0; fi
   echo "== running the $1 tests"
+  local t0=$SECONDS
   (cd "$BMPC_BUILD_DIR" && ctest --output-on-failure -j "$BMPC_JOBS" "${@:2}")
+  echo "== ran the $1 tests in $((SECONDS - t0)) s"
 }
 
 for stage in $stages; do
