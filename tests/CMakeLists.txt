@@ -26,7 +26,8 @@ target_compile_options(bmpc_test_main PRIVATE -O0 $<$<BOOL:${BMPC_SANITIZE}>:-fn
 set(bmpc_slow_spec "[learning],[slow],[kill]")
 
 # One executable per folder of tests; every Catch2 test case becomes a ctest test,
-# labelled `label` (and `slow` for the slow cases).
+# labelled `label` (and `slow` for the slow cases), but the hidden ones ([.name]: run
+# by a test that names them).
 # Each executable compiles as one unity file: its sources mostly instantiate the same
 # agents, which then compile once instead of once per file (an agent is most of a test
 # file's compile time; docs/performance.md, "Build time").
@@ -38,11 +39,11 @@ function(bmpc_add_test name label)
   set_target_properties(${name} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
   target_link_libraries(${name} PRIVATE bmpc_test_options)
   if(CMAKE_CROSSCOMPILING)
-    add_test(NAME ${name} COMMAND ${name} "~[learning]~[slow]~[kill]")
+    add_test(NAME ${name} COMMAND ${name} "~[.]~[learning]~[slow]~[kill]")
     set_tests_properties(${name} PROPERTIES LABELS ${label})
     return()
   endif()
-  catch_discover_tests(${name} TEST_PREFIX "${name}: " TEST_SPEC "~[learning]~[slow]~[kill]"
+  catch_discover_tests(${name} TEST_PREFIX "${name}: " TEST_SPEC "~[.]~[learning]~[slow]~[kill]"
     PROPERTIES LABELS ${label})
   if(NOT BMPC_SANITIZE)
     catch_discover_tests(${name} TEST_PREFIX "${name}: " TEST_SPEC "${bmpc_slow_spec}"
