@@ -88,6 +88,6 @@ for stage in $stages; do
         -DBMPC_REQUIRE_ALL=ON -DBMPC_BUILD_TESTS=ON -DBMPC_BUILD_EXAMPLES=OFF -DBMPC_BUILD_BENCHMARKS=OFF \
         -DBMPC_MPI=OFF -DBMPC_INSTALL=OFF -DBMPC_KERNELS=eigen \
         -DBMPC_HOST_DEPLOY_TESTS="$BMPC_ROOT/build/release/tests/deploy_tests" -- "${aarch64_tests[@]}"
-      run_stage aarch64 -R "^($(IFS='|'; echo "${aarch64_tests[*]}")$|portable files)" ;;
+      run_stage aarch64 -R "^($(IFS='|'; echo "${aarch64_tests[*]}"))\$|^portable files" ;;
   esac
 done

@@ -10,6 +10,9 @@ target_include_directories(bmpc_test_options INTERFACE ${CMAKE_CURRENT_SOURCE_DI
 if(BMPC_SANITIZE)
   target_compile_definitions(bmpc_test_options INTERFACE BMPC_TEST_UNDER_SANITIZERS=1)
 endif()
+if(CMAKE_CROSSCOMPILING)
+  target_compile_definitions(bmpc_test_options INTERFACE BMPC_TEST_UNDER_EMULATOR=1)
+endif()
 
 add_library(bmpc_test_main OBJECT support/catch_main.cpp)
 target_link_libraries(bmpc_test_main PRIVATE Catch2::Catch2)

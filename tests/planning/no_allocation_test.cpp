@@ -124,12 +124,25 @@ TEST_CASE("the counters see allocations", "[planning][alloc]") {
 TEST_CASE("planning allocates nothing after construction", "[planning][alloc]") {
   const int threads = GENERATE(1, 2);
   INFO("threads " << threads);
+  // The spec's planner and a reanalysis batch of 60 observations; in the aarch64 build,
+  // whose emulator plans some hundred times slower, a light planner and 2 observations
+  // (the same code: every size is a run-time size).
+  MppiConfig config;
+#ifdef BMPC_TEST_UNDER_EMULATOR
+  constexpr int kBatch = 2;
+  config.num_samples = 64;
+  config.num_elites = 8;
+  config.num_pi_trajs = 4;
+  config.iterations = 2;
+#else
+  constexpr int kBatch = 60;
+#endif
   const SmallModel model = initialised_model();
   ThreadPool pool(threads);
-  Mppi<SmallModel> planner(model, MppiConfig{}, pool, 60, 3);
-  nn::Batch<float, 24> obs = nn::Batch<float, 24>::Random(24, 60);
-  nn::Batch<float, 6> mean(6, 60), stdev(6, 60);
-  nn::Batch<float, 1> value(1, 60);
+  Mppi<SmallModel> planner(model, config, pool, kBatch, 3);
+  nn::Batch<float, 24> obs = nn::Batch<float, 24>::Random(24, kBatch);
+  nn::Batch<float, 6> mean(6, kBatch), stdev(6, kBatch);
+  nn::Batch<float, 1> value(1, kBatch);
 
   const Counts acting = measure([&] {
     for (int step = 0; step < 5; ++step) {
