@@ -10,12 +10,14 @@ BMPC_ARCH="$(dpkg --print-architecture 2>/dev/null || uname -m)"
 # BMPC_CONFIGURE_ONLY=1: install and configure, build and run nothing (scripts/fresh_root.sh).
 BMPC_CONFIGURE_ONLY="${BMPC_CONFIGURE_ONLY:-0}"
 
-# bmpc_has_part PART: whether the part exists on this architecture.
-bmpc_has_part() {
+# bmpc_read_part PART: BMPC_PART_ARCH (empty: every architecture) and BMPC_PART_LIST
+# (its packages) from the part's line of scripts/packages.txt.
+bmpc_read_part() {
   local line
   while IFS= read -r line; do
-    if [[ "$line" =~ ^([a-z0-9-]+)( \[([a-z0-9]+)\])?:\  ]] && [ "${BASH_REMATCH[1]}" = "$1" ]; then
-      [ -z "${BASH_REMATCH[3]}" ] || [ "${BASH_REMATCH[3]}" = "$BMPC_ARCH" ]
+    if [[ "$line" =~ ^([a-z0-9-]+)( \[([a-z0-9]+)\])?:\ (.*)$ ]] && [ "${BASH_REMATCH[1]}" = "$1" ]; then
+      BMPC_PART_ARCH="${BASH_REMATCH[3]}"
+      read -r -a BMPC_PART_LIST <<< "${BASH_REMATCH[4]}"
       return
     fi
   done < "$BMPC_ROOT/scripts/packages.txt"
@@ -23,19 +25,19 @@ bmpc_has_part() {
   exit 2
 }
 
+# bmpc_has_part PART: whether the part exists on this architecture.
+bmpc_has_part() {
+  bmpc_read_part "$1"
+  [ -z "$BMPC_PART_ARCH" ] || [ "$BMPC_PART_ARCH" = "$BMPC_ARCH" ]
+}
+
 # bmpc_part_packages PART...: BMPC_PART_PACKAGES becomes the packages of those parts that
 # exist on this architecture.
 bmpc_part_packages() {
   BMPC_PART_PACKAGES=()
-  local part line packages
+  local part
   for part in "$@"; do
-    bmpc_has_part "$part" || continue
-    while IFS= read -r line; do
-      if [[ "$line" =~ ^([a-z0-9-]+)( \[[a-z0-9]+\])?:\ (.*)$ ]] && [ "${BASH_REMATCH[1]}" = "$part" ]; then
-        read -r -a packages <<< "${BASH_REMATCH[3]}"
-        BMPC_PART_PACKAGES+=("${packages[@]}")
-      fi
-    done < "$BMPC_ROOT/scripts/packages.txt"
+    if bmpc_has_part "$part"; then BMPC_PART_PACKAGES+=("${BMPC_PART_LIST[@]}"); fi
   done
 }
 

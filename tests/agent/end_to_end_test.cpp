@@ -14,7 +14,8 @@ TEST_CASE("BMPC learns to reach the target", "[agent][learning][full]") {
   // tests/env: a uniformly random policy earns 6.8, the hand-tuned PD controller 44.0.
   // BMPC reached 46.8 (MPC) and 45.8 (network policy) here, in 40 s. One seed suffices:
   // over learner seeds 1-8 on an AMD EPYC family 26 (AVX-512), libxsmm and Eigen kernels,
-  // MPC gave 42.3-46.8 and the network policy 44.7-46.6, 4.9 and 9.5 above the bounds.
+  // MPC gave 42.3-46.8 and the network policy 44.7-46.6, 4.9 and 9.5 above the bounds
+  // (AVX2 build, -march=x86-64-v3: 41.7-46.9 and 44.9-46.6).
   constexpr double kRandomReturn = 6.8;
   constexpr double kPdReturn = 44.0;
   constexpr Dims kDims{.obs = 4, .action = 2, .latent = 32, .mlp = 64, .enc = 32};
@@ -42,29 +43,17 @@ TEST_CASE("BMPC learns to reach the target", "[agent][learning][full]") {
 }
 
 TEST_CASE("a short run with a light planner learns", "[agent][learning][short]") {
-  // The sanitizer build's end-to-end test (the full one is too slow there): 1,000
-  // steps of the light agent. Random actions earn 6.8. Measured over learner seeds 1-12
-  // on an AMD EPYC family 26 (AVX-512), libxsmm and Eigen kernels: MPC 22.8-38.6, the
-  // network policy 17.8-43.8 (one run in 24 under 21.8), against MPC 9.2-17.2 with the
-  // model's learning rate 0; so 2 of seeds 1-3 must beat random by 15 with both.
+  // 1,000 steps of the light agent. Random actions earn 6.8. Measured over learner seeds
+  // 1-12 on an AMD EPYC family 26 (AVX-512), libxsmm and Eigen kernels: MPC 22.8-38.6, the
+  // network policy 17.8-43.8 (one run in 24 under 21.8); over seeds 1-8 of an AVX2 build
+  // (-march=x86-64-v3), both kernels: MPC 23.9-40.5, the policy 10.4-45.3 (seed 4 under
+  // 21.8 with both); against MPC 9.2-17.2 with the model's learning rate 0. So 2 of seeds
+  // 1-3 must beat random by 15 with both.
   constexpr double kRandomReturn = 6.8;
-  const auto votes = test::run_seeds(2, 3, [&](std::uint64_t seed, std::ostream& out) {
-    AgentConfig config = test::light_config(seed);
-    config.seed_steps = 300;
-    config.batch_size = 64;
-    Agent<test::kLightDims> agent(config, 1000);
-    PointMass train_env, eval_env;
-    TrainerConfig run;
-    run.total_steps = 1000;
-    run.eval_every = 100000;
-    run.eval_episodes = 5;
-    run.progress = nullptr;
-    Trainer trainer(agent, train_env, eval_env, run);
-    trainer.run();
-    const double mpc = trainer.last_eval(ActingPolicy::planner).mean;
-    const double policy = trainer.last_eval(ActingPolicy::network).mean;
-    out << "MPC " << mpc << ", network policy " << policy;
-    return mpc > kRandomReturn + 15.0 && policy > kRandomReturn + 15.0;
+  const auto votes = test::run_seeds(2, 3, [](std::uint64_t seed, std::ostream& out) {
+    const auto r = test::short_point_mass_run<test::kLightDims>(test::light_config(seed));
+    out << "MPC " << r.mpc << ", network policy " << r.network;
+    return r.mpc > kRandomReturn + 15.0 && r.network > kRandomReturn + 15.0;
   });
   INFO(votes.log);
   CHECK(votes.passed >= 2);

@@ -84,7 +84,9 @@ TEST_CASE("the termination flag is stored, sampled and learned from", "[episodic
   // seeds 1-16 on an AMD EPYC family 26 (AVX-512), libxsmm and Eigen kernels: V(cell 5)
   // 0.85-1.06, V(cell 0) 4.14-5.53 (true 5.30), but one run in 32 (libxsmm, seed 1) had
   // its termination head miss the last cell's one-step latent after a late gradient spike
-  // (V(cell 5) 2.16); so 2 of seeds 1-3 must learn, V(cell 0) within 25%.
+  // (V(cell 5) 2.16). Seeds 1-8 of an AVX2 build (-march=x86-64-v3), both kernels: all
+  // learn, V(cell 5) 0.81-1.27, V(cell 0) 4.01-5.16. So 2 of seeds 1-3 must learn, V(cell
+  // 0) within 25%.
   const auto votes = test::run_seeds(2, 3, [](std::uint64_t seed, std::ostream& out) {
     Agent<kCorridorDims> agent(corridor_config(seed), 3000);
     Corridor env;

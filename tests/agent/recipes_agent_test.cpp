@@ -255,27 +255,15 @@ TEST_CASE("checkpoints of every recipe round-trip exactly; another recipe's are 
 TEST_CASE("TD-MPC2 learns the point mass in a short run", "[recipes][learning]") {
   // Random actions earn 6.8 over 50-step episodes (tests/env); 1,000 steps of the light
   // agent with the TD-MPC2 recipe. Measured over learner seeds 1-12 on an AMD EPYC
-  // family 26 (AVX-512), libxsmm and Eigen kernels: MPC 25.5-40.2, against 8.6-10.4 with
-  // the model's learning rate 0; 2 of seeds 1-3 must beat random by 15.
+  // family 26 (AVX-512), libxsmm and Eigen kernels: MPC 25.5-40.2 (seeds 1-8 of an AVX2
+  // build, -march=x86-64-v3: 26.9-40.1), against 8.6-10.4 with the model's learning rate
+  // 0; 2 of seeds 1-3 must beat random by 15.
   constexpr double kRandomReturn = 6.8;
   constexpr Dims D = recipe_dims(test::kLightDims, Recipe::tdmpc2);
   const auto votes = test::run_seeds(2, 3, [&](std::uint64_t seed, std::ostream& out) {
-    AgentConfig config = apply_recipe(light_config(seed), Recipe::tdmpc2);
-    config.seed_steps = 300;
-    config.batch_size = 64;
-    Agent<D> agent(config, 1000);
-    PointMass train_env, eval_env;
-    TrainerConfig run;
-    run.total_steps = 1000;
-    run.eval_every = 100000;
-    run.eval_episodes = 5;
-    run.progress = nullptr;
-    Trainer trainer(agent, train_env, eval_env, run);
-    trainer.run();
-    const double mpc = trainer.last_eval(ActingPolicy::planner).mean;
-    const double policy = trainer.last_eval(ActingPolicy::network).mean;
-    out << "MPC " << mpc << ", network policy " << policy;
-    return mpc > kRandomReturn + 15.0;
+    const auto r = test::short_point_mass_run<D>(apply_recipe(light_config(seed), Recipe::tdmpc2));
+    out << "MPC " << r.mpc << ", network policy " << r.network;
+    return r.mpc > kRandomReturn + 15.0;
   });
   INFO(votes.log);
   CHECK(votes.passed >= 2);

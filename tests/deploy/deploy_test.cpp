@@ -245,6 +245,7 @@ TEST_CASE("policy files from another machine act the same", "[.portable-check]")
   std::vector<float> expected;
   for (std::string line; std::getline(in, line);) expected.push_back(std::strtof(line.c_str(), nullptr));
   const std::vector<float> actual = portable_numbers(dir);
+  REQUIRE(!expected.empty());
   REQUIRE(actual.size() == expected.size());
   // Float rounding only: another instruction set contracts other products into FMAs and
   // sums in other orders. Measured: at most 1.2e-7 relative, an x86-64 AVX-512 host with

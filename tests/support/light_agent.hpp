@@ -33,4 +33,27 @@ inline AgentConfig light_config(std::uint64_t seed = 1) {
   return c;
 }
 
+/// The mean evaluation returns of a run's two policies.
+struct PolicyReturns {
+  double mpc = 0, network = 0;
+};
+
+/// The learning tests' short point-mass run: 1,000 steps of an agent of sizes D with
+/// `config` (300 at random, batches of 64), then 5 evaluation episodes of each policy.
+template <Dims D>
+PolicyReturns short_point_mass_run(AgentConfig config) {
+  config.seed_steps = 300;
+  config.batch_size = 64;
+  Agent<D> agent(config, 1000);
+  PointMass train_env, eval_env;
+  TrainerConfig run;
+  run.total_steps = 1000;
+  run.eval_every = 100000;
+  run.eval_episodes = 5;
+  run.progress = nullptr;
+  Trainer trainer(agent, train_env, eval_env, run);
+  trainer.run();
+  return {trainer.last_eval(ActingPolicy::planner).mean, trainer.last_eval(ActingPolicy::network).mean};
+}
+
 }  // namespace bmpc::test
