@@ -10,6 +10,7 @@
 #include "bmpc/io/checkpoint.hpp"
 #include "bmpc/io/config_text.hpp"
 #include "bmpc/io/state.hpp"
+#include "bmpc/learn.hpp"
 #include "bmpc/math.hpp"
 #include "bmpc/model.hpp"
 #include "bmpc/nn.hpp"

@@ -1,11 +1,10 @@
 #pragma once
 /// \file
-/// \brief The world model: sizes, configuration, networks, the inference model, the
-/// policy head, and the learner with its update.
+/// \brief The world model: sizes, configuration, networks, the inference model and the
+/// policy head (the learner that trains it: bmpc/learn.hpp).
 
 #include "bmpc/model/config.hpp"
 #include "bmpc/model/dims.hpp"
-#include "bmpc/model/learner.hpp"
 #include "bmpc/model/model.hpp"
 #include "bmpc/model/networks.hpp"
 #include "bmpc/model/policy_head.hpp"

@@ -11,6 +11,7 @@
 
 #include "bmpc/distributed/mpi.hpp"
 #include "bmpc/io/checkpoint.hpp"
+#include "bmpc/learn.hpp"
 #include "bmpc/model.hpp"
 #include "distributed/batch_slices.hpp"
 #include "support/finite_difference.hpp"

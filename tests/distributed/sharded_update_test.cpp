@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "bmpc/agent/config.hpp"
+#include "bmpc/learn.hpp"
 #include "bmpc/model.hpp"
 #include "distributed/batch_slices.hpp"
 #include "distributed/in_process_group.hpp"

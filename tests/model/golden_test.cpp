@@ -9,6 +9,7 @@
 #include <map>
 #include <set>
 
+#include "bmpc/learn.hpp"
 #include "bmpc/model.hpp"
 #include "bmpc/planning/config.hpp"
 #include "support/golden.hpp"

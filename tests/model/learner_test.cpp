@@ -3,6 +3,7 @@
 
 #include <catch2/catch.hpp>
 
+#include "bmpc/learn.hpp"
 #include "bmpc/model.hpp"
 #include "support/finite_difference.hpp"
 #include "support/rejects.hpp"

@@ -8,6 +8,7 @@
 #include <map>
 #include <set>
 
+#include "bmpc/learn.hpp"
 #include "bmpc/model.hpp"
 #include "bmpc/planning/mppi.hpp"
 #include "support/finite_difference.hpp"

@@ -10,6 +10,7 @@
 #include <set>
 
 #include "bmpc/agent/config.hpp"
+#include "bmpc/learn.hpp"
 #include "bmpc/model.hpp"
 #include "support/golden.hpp"
 

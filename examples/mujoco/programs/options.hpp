@@ -68,11 +68,12 @@ struct EvalOptions {
   VideoOptions video;         // --video, --filmstrip and the camera's settings
 };
 
-// One compiled agent: sizes, preset name, the recipe whose shape it has, entry points.
+// One compiled agent: sizes, preset name, entry points. It serves every recipe r with
+// recipe_dims(base, r) == dims.
 struct Instance {
   bmpc::Dims dims;
+  bmpc::Dims base;  // the preset's sizes before a recipe's shape
   const char* preset;
-  bmpc::Recipe shape;  // the representative recipe of its shape (bmpc, tdmpc2, variant1, variant3_released)
   const char* sizes;  // "latent 64, mlp 128, enc 64"
   int (*train)(const TrainOptions&);
   int (*evaluate)(const EvalOptions&);

@@ -56,7 +56,7 @@ int main(int argc, char** argv) {
         const auto info = dmc::task_info(name);
         std::printf("%-18s obs %2d  action %d  presets:", name.c_str(), info.obs_dim, info.action_dim);
         for (const auto& i : programs::instances()) {
-          if (i.dims.obs == info.obs_dim && i.dims.action == info.action_dim && i.shape == bmpc::Recipe::bmpc) {
+          if (i.dims.obs == info.obs_dim && i.dims.action == info.action_dim && i.dims == bmpc::recipe_dims(i.base, bmpc::Recipe::bmpc)) {
             std::printf(" %s", i.preset);
           }
         }

@@ -28,7 +28,7 @@
 #include "bmpc/io/state.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/model/dims.hpp"
-#include "bmpc/model/learner.hpp"
+#include "bmpc/learn/learner.hpp"
 #include "bmpc/model/model.hpp"
 #include "bmpc/planning/mppi.hpp"
 #include "bmpc/distributed/thread_pool.hpp"

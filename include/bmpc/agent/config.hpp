@@ -11,6 +11,7 @@
 
 #include "bmpc/error.hpp"
 #include "bmpc/io/config_text.hpp"
+#include "bmpc/learn/config.hpp"
 #include "bmpc/model/config.hpp"
 #include "bmpc/model/recipe.hpp"
 #include "bmpc/planning/config.hpp"
@@ -107,39 +108,19 @@ struct AgentConfig {
   friend bool operator==(const AgentConfig&, const AgentConfig&) = default;
 };
 
-/// \brief Sets the run-time switches of recipe `r` (docs/recipes.md §2) in `c`, and its
-/// label: the value target, each policy's objective and head, the planner's policy
-/// slots. The value net and the number of policies are the Dims' (recipe_dims). The
-/// open points take the proposed defaults: Variants 1 and 2 evaluate the terminal value
-/// at policy A, whose head is TD-MPC2's without exploration bounds; Variant 2 splits the
-/// slots 12 + 12.
+/// \brief Sets the run-time switches of recipe `r` (recipe_spec, docs/recipes.md §2) in
+/// `c`, and its label: the value target, each policy's objective and head, the planner's
+/// policy slots. The value net and the number of policies are the Dims' (recipe_dims).
 inline AgentConfig apply_recipe(AgentConfig c, Recipe r) {
+  const RecipeSpec spec = recipe_spec(r);
   const PolicyHead bmpc_head{};  // clamped, [-3, 1], exploration [-2, 1]
   const PolicyHead tdmpc2_head{.kind = HeadKind::tdmpc2, .log_std = {-10.0, 2.0}, .explore_log_std = {-10.0, 2.0}};
   c.recipe = r;
-  c.model.policy = bmpc_head;
+  c.model.policy = spec.head == HeadKind::tdmpc2 ? tdmpc2_head : bmpc_head;
   c.model.policy_b = bmpc_head;
-  c.learner.objective = PolicyObjective::imitation;
-  c.learner.b_objective = PolicyObjective::imitation;
-  c.planner.b_pi_trajs = 0;
+  c.learner = recipe_learner(r, c.learner);
+  c.planner.b_pi_trajs = spec.b_pi_slots_divisor == 0 ? 0 : c.planner.num_pi_trajs / spec.b_pi_slots_divisor;
   c.planner.terminal_policy = 0;
-  switch (r) {
-    case Recipe::bmpc: c.learner.value_target = ValueTarget::model_based; break;
-    case Recipe::tdmpc2:
-      c.learner.value_target = ValueTarget::q_min;
-      c.learner.objective = PolicyObjective::max_q;
-      c.model.policy = tdmpc2_head;
-      break;
-    case Recipe::variant1:
-    case Recipe::variant2:
-      c.learner.value_target = ValueTarget::q_min;
-      c.learner.objective = PolicyObjective::max_q;
-      c.model.policy = tdmpc2_head;
-      c.planner.b_pi_trajs = r == Recipe::variant1 ? c.planner.num_pi_trajs : c.planner.num_pi_trajs / 2;
-      break;
-    case Recipe::variant3: c.learner.value_target = ValueTarget::q_min; break;
-    case Recipe::variant3_released: c.learner.value_target = ValueTarget::q_avg; break;
-  }
   return c;
 }
 

@@ -8,8 +8,10 @@
 /// Every implementation reduces in rank order (rank 0's values first), so that the
 /// result is bit-identical on every rank and from run to run for a fixed size.
 
+#include <algorithm>
 #include <cstddef>
 #include <span>
+#include <vector>
 
 namespace bmpc {
 
@@ -33,6 +35,40 @@ class Communicator {
   virtual void gather(std::span<const double> mine, std::span<double> all, int root) = 0;
   /// Returns once every rank has called it.
   virtual void barrier() = 0;
+
+  /// One sum over the ranks, in one message packed in `packed`: every span of `means`
+  /// becomes its mean over the ranks, and every span of `gathers` (size() equal slots,
+  /// this rank's values in slot(), zeros elsewhere) every rank's values in rank order.
+  /// Nothing to do for one process, so that a single-process result is unchanged to the bit.
+  template <typename S>
+  void reduce(std::span<const std::span<S>> means, std::span<const std::span<S>> gathers, std::vector<S>& packed) {
+    if (size() == 1) return;
+    std::size_t total = 0;
+    for (const auto& part : means) total += part.size();
+    for (const auto& part : gathers) total += part.size();
+    packed.resize(total);
+    auto at = packed.begin();
+    for (const auto& part : means) at = std::copy(part.begin(), part.end(), at);
+    for (const auto& part : gathers) at = std::copy(part.begin(), part.end(), at);
+    allreduce_sum(std::span<S>(packed));
+    const S ranks = static_cast<S>(size());
+    auto from = packed.cbegin();
+    for (const auto& part : means) {
+      for (S& v : part) v = *from++ / ranks;
+    }
+    for (const auto& part : gathers) {
+      std::copy(from, from + static_cast<std::ptrdiff_t>(part.size()), part.begin());
+      from += static_cast<std::ptrdiff_t>(part.size());
+    }
+  }
+
+  /// Sizes `all` for a gather of `count` values per rank (zeros) and returns this rank's
+  /// slot of it, which reduce() then fills with every rank's.
+  template <typename S>
+  std::span<S> slot(std::vector<S>& all, std::size_t count) {
+    all.assign(count * static_cast<std::size_t>(size()), S(0));
+    return std::span<S>(all).subspan(count * static_cast<std::size_t>(rank()), count);
+  }
 
   /// Replaces `values` by their mean over the ranks (the sum in rank order, divided by
   /// size); nothing to do for one process.

@@ -1,9 +1,9 @@
 #pragma once
 /// \file
 /// \brief Learning recipes (docs/recipes.md): BMPC, TD-MPC2 and the BMPC paper's
-/// ablation variants as settings of the same code. The value net and the number of
-/// policies are compile-time (`recipe_dims`); everything else is a run-time switch
-/// (`apply_recipe` in bmpc/agent/config.hpp).
+/// ablation variants as settings of the same code, each written once (`recipe_spec`):
+/// the value net and the number of policies are compile-time (`recipe_dims`), everything
+/// else is a run-time switch (`apply_recipe` in bmpc/agent/config.hpp).
 
 #include <array>
 
@@ -50,18 +50,49 @@ enum class HeadKind {
 /// The names of HeadKind's values.
 constexpr std::array<const char*, 2> names(HeadKind) { return {"bmpc", "tdmpc2"}; }
 
-/// The compile-time shape of recipe `r` on sizes `d`: the value net (V or Q), its
-/// ensemble size and the number of policies (docs/recipes.md §2). Variant 3 as released
-/// keeps d.num_q (2 by default).
-constexpr Dims recipe_dims(Dims d, Recipe r) {
+/// \brief Everything recipe `r` sets, in one place (docs/recipes.md §2): the compile-time
+/// shape (the value net, its ensemble size, the number of policies) and the run-time
+/// switches. recipe_dims reads the shape, apply_recipe (bmpc/agent/config.hpp) the
+/// switches, so a recipe is never applied by halves.
+struct RecipeSpec {
+  ValueInput value = ValueInput::state;  ///< V(z) or Q(z, a)
+  int num_q = 0;                         ///< value-ensemble size; 0 keeps the Dims' (2 by default)
+  int num_policies = 1;                  ///< network policies
+  ValueTarget value_target = ValueTarget::model_based;       ///< how the value target is formed
+  PolicyObjective objective = PolicyObjective::imitation;    ///< how policy A learns
+  PolicyObjective b_objective = PolicyObjective::imitation;  ///< how policy B learns
+  HeadKind head = HeadKind::bmpc;        ///< policy A's head (policy B keeps BMPC's)
+  int b_pi_slots_divisor = 0;            ///< the planner's policy slots for B: 0 none, else num_pi_trajs / this
+};
+
+/// The spec of recipe `r`. The open points take the proposed defaults: Variants 1 and 2
+/// evaluate the terminal value at policy A, whose head is TD-MPC2's; Variant 2 splits the
+/// policy slots 12 + 12.
+constexpr RecipeSpec recipe_spec(Recipe r) {
+  constexpr ValueInput q = ValueInput::state_action;
   switch (r) {
-    case Recipe::bmpc: d.value = ValueInput::state; d.num_policies = 1; break;
+    case Recipe::bmpc: return {};
     case Recipe::tdmpc2:
-    case Recipe::variant3: d.value = ValueInput::state_action; d.num_q = 5; d.num_policies = 1; break;
+      return {.value = q, .num_q = 5, .value_target = ValueTarget::q_min, .objective = PolicyObjective::max_q,
+              .head = HeadKind::tdmpc2};
     case Recipe::variant1:
-    case Recipe::variant2: d.value = ValueInput::state_action; d.num_q = 5; d.num_policies = 2; break;
-    case Recipe::variant3_released: d.value = ValueInput::state_action; d.num_policies = 1; break;
+    case Recipe::variant2:
+      return {.value = q, .num_q = 5, .num_policies = 2, .value_target = ValueTarget::q_min,
+              .objective = PolicyObjective::max_q, .head = HeadKind::tdmpc2,
+              .b_pi_slots_divisor = r == Recipe::variant1 ? 1 : 2};
+    case Recipe::variant3: return {.value = q, .num_q = 5, .value_target = ValueTarget::q_min};
+    case Recipe::variant3_released: return {.value = q, .value_target = ValueTarget::q_avg};
   }
+  return {};
+}
+
+/// The compile-time shape of recipe `r` on sizes `d`: the value net (V or Q), its
+/// ensemble size and the number of policies.
+constexpr Dims recipe_dims(Dims d, Recipe r) {
+  const RecipeSpec spec = recipe_spec(r);
+  d.value = spec.value;
+  if (spec.num_q != 0) d.num_q = spec.num_q;
+  d.num_policies = spec.num_policies;
   return d;
 }
 

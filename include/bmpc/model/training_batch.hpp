@@ -4,6 +4,7 @@
 /// buffer), `ModelLosses` and `UpdateInfo`. Kept apart from the learner so that the
 /// buffer does not depend on it.
 
+#include "bmpc/error.hpp"
 #include "bmpc/model/dims.hpp"
 #include "bmpc/nn/tensor.hpp"
 
@@ -36,6 +37,20 @@ struct TrainingBatch {
     expert_std.resize(D.action, h * n);
   }
 };
+
+/// Throws SizeError unless `batch` is non-empty and every part has the columns of its
+/// horizon and size (`terminated` too when `episodic`).
+template <Dims D, typename S>
+void check_training_batch(const TrainingBatch<D, S>& batch, bool episodic) {
+  if (batch.horizon < 1 || batch.size < 1) throw SizeError("TrainingBatch: empty batch");
+  const nn::Index n = nn::Index{batch.horizon} * batch.size;
+  check_size("TrainingBatch.obs columns", (batch.horizon + 1) * batch.size, batch.obs.cols());
+  check_size("TrainingBatch.action columns", n, batch.action.cols());
+  check_size("TrainingBatch.reward columns", n, batch.reward.cols());
+  check_size("TrainingBatch.expert_mean columns", n, batch.expert_mean.cols());
+  check_size("TrainingBatch.expert_std columns", n, batch.expert_std.cols());
+  if (episodic) check_size("TrainingBatch.terminated columns", n, batch.terminated.cols());
+}
 
 /// Losses of the model step (docs/algorithm.md §3.2), already weighted by ρ^t and averaged.
 /// \tparam S scalar type
