@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs what is missing, builds bmpc-train in Release and trains BMPC on
-# cartpole-swingup (MuJoCo) for 10,000 steps, about 15 minutes on two cores; extra
+# cartpole-swingup (MuJoCo) for 10,000 steps (its time: docs/performance.md); extra
 # arguments go to bmpc-train (e.g. --steps 100000 for the full-length run).
 : "${BMPC_BUILD_DIR:=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/build/main}"
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"

@@ -20,17 +20,18 @@ target_link_libraries(bmpc_test_main PRIVATE Catch2::Catch2)
 # compiles in a fraction of the time (the sanitizers still check the tests' code).
 target_compile_options(bmpc_test_main PRIVATE -O0 $<$<BOOL:${BMPC_SANITIZE}>:-fno-sanitize=all>)
 
-# ctest labels: `unit` (seconds each: ctest -L unit), `slow` (the test cases tagged
-# [learning], [slow] or [kill]: learning runs, long reruns, processes killed from
-# outside), `reliability`, `mujoco`, `example`, `tooling` (checks of the build).
+# ctest labels: `unit`, `reliability`, `mujoco`, `example`, `tooling` (checks of the
+# build) say what a test covers; `slow` is added to the test cases tagged [learning],
+# [slow] or [kill] (learning runs, long reruns, processes killed from outside), so
+# `ctest -L unit -LE slow` runs the quick unit tests (seconds each).
 # The sanitizer build runs the library's checks, not its long training runs: it leaves
 # out the slow cases (minutes each under the sanitizers; their code paths run in the
 # other cases there).
 set(bmpc_slow_spec "[learning],[slow],[kill]")
 
 # One executable per folder of tests; every Catch2 test case becomes a ctest test,
-# labelled `label` (and `slow` for the slow cases), but the hidden ones ([.name]: run
-# by a test that names them).
+# labelled `label` (and also `slow` for the slow cases), but the hidden ones ([.name]:
+# run by a test that names them).
 # Each executable compiles as one unity file: its sources mostly instantiate the same
 # agents, which then compile once instead of once per file (an agent is most of a test
 # file's compile time; docs/performance.md, "Build time").
@@ -49,8 +50,16 @@ function(bmpc_add_test name label)
   catch_discover_tests(${name} TEST_PREFIX "${name}: " TEST_SPEC "~[.]~[learning]~[slow]~[kill]"
     PROPERTIES LABELS ${label})
   if(NOT BMPC_SANITIZE)
+    # Both labels on the slow cases: catch_discover_tests splits a list given in
+    # PROPERTIES, so they are set on its list of discovered tests, in a file that ctest
+    # reads after the discovery's.
     catch_discover_tests(${name} TEST_PREFIX "${name}: " TEST_SPEC "${bmpc_slow_spec}"
-      PROPERTIES LABELS "slow;${label}")
+      TEST_LIST ${name}_slow_tests)
+    set(labels_file ${CMAKE_CURRENT_BINARY_DIR}/${name}_slow_labels.cmake)
+    file(WRITE ${labels_file} "if(${name}_slow_tests)\n"
+      "  set_tests_properties(\${${name}_slow_tests} PROPERTIES LABELS \"slow;${label}\")\n"
+      "endif()\n")
+    set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${labels_file})
   endif()
 endfunction()
 
@@ -163,6 +172,20 @@ if(DOXYGEN)
     COMMAND ${CMAKE_COMMAND} -DDOXYGEN=${DOXYGEN} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
       -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/doxygen -P ${CMAKE_CURRENT_SOURCE_DIR}/doxygen/check.cmake)
   set_tests_properties("docs: doxygen without warnings" PROPERTIES LABELS tooling)
+endif()
+
+# Every C++ block of the README and docs/ compiles (syntax only, which instantiates
+# the templates) with the includes its page shows; tests/snippets/check.py says how a
+# fragment names its wrapper. Some pages use the MuJoCo tasks: checked where they build.
+bmpc_find_program(tooling PYTHON3 python3)
+if(PYTHON3 AND TARGET bmpc_dmc)
+  find_package(mujoco CONFIG REQUIRED)  # its target, imported in examples/ only
+  set(snippet_includes "${compile_includes}|${PROJECT_SOURCE_DIR}/examples/mujoco|$<JOIN:$<TARGET_PROPERTY:mujoco::mujoco,INTERFACE_INCLUDE_DIRECTORIES>,|>")
+  add_test(NAME "docs: every C++ block compiles"
+    COMMAND ${PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/snippets/check.py ${PROJECT_SOURCE_DIR}
+      --cxx ${CMAKE_CXX_COMPILER} --includes ${snippet_includes} --jobs 2 --out ${CMAKE_CURRENT_BINARY_DIR}/snippets)
+  set_tests_properties("docs: every C++ block compiles" PROPERTIES LABELS tooling PROCESSORS 2
+    PASS_REGULAR_EXPRESSION "all [0-9]+ units compile")
 endif()
 
 # Its own executable: it replaces the global allocation functions to count them.
