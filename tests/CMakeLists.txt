@@ -110,6 +110,12 @@ if(TARGET bmpc_mpi)
   target_link_libraries(bmpc_header_check PRIVATE bmpc_mpi)
 endif()
 
+# The folders of include/bmpc include each other only as docs/design.md's table allows
+# ("The structure"); the check reads the table and every header's includes.
+add_test(NAME "layering: every include is one that docs/design.md allows"
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/layering/check.cmake)
+set_tests_properties("layering: every include is one that docs/design.md allows" PROPERTIES LABELS tooling)
+
 # Compile-error tests: each failing case must fail with the stated message, and its
 # twin (the same file without BMPC_COMPILE_FAIL) must compile.
 set(compile_includes "${PROJECT_SOURCE_DIR}/include|$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,|>")

@@ -130,7 +130,7 @@ std::pair<double, double> planner_returns(Planner& planner, const Model& model, 
 template <bmpc::Dims D>
 int run(const Options& o, const char* name) {
   // The model: from the exported file, or freshly initialised with the default settings.
-  bmpc::ModelFile<D> file{bmpc::Model<D>(bmpc::ModelConfig{.discount = 0.95}), bmpc::AgentConfig{}};
+  bmpc::ModelFile<D> file{bmpc::Model<D>(bmpc::ModelConfig{.discount = 0.95}), bmpc::DeployConfig{}};
   if (!o.model.empty()) {
     file = bmpc::load_model<D>(o.model);
     std::printf("loaded %s\n", o.model.c_str());

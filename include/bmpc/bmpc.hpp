@@ -4,9 +4,9 @@
 
 #include "bmpc/agent.hpp"
 #include "bmpc/buffer/replay_buffer.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/deploy.hpp"
 #include "bmpc/env.hpp"
-#include "bmpc/error.hpp"
 #include "bmpc/io/checkpoint.hpp"
 #include "bmpc/io/config_text.hpp"
 #include "bmpc/io/state.hpp"

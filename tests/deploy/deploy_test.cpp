@@ -104,7 +104,8 @@ TEST_CASE("a planner over an exported model plans as the agent's planner", "[dep
   for (const char* name : {"policy.bin", "checkpoint.bin"}) {
     INFO(name);
     const auto file = load_model<kDims>(t.dir / name);
-    CHECK(file.config == t.agent.config());
+    CHECK(read_agent_config(io::CheckpointReader(t.dir / name)) == t.agent.config());
+    CHECK(file.config == t.agent.config().deploy());
     CHECK(file.model.model_params() == t.agent.model().model_params());
     CHECK(file.model.policy_params() == t.agent.model().policy_params());
     ThreadPool pool(1);

@@ -50,6 +50,20 @@ TEST_CASE("tables, comments and partial files", "[config]") {
   CHECK_FALSE(t.eval_network_policy);
 }
 
+TEST_CASE("a part of a configuration reads from the whole's text", "[config]") {
+  AgentConfig c;
+  c.model.discount = 0.97;
+  c.learner.lr = 0.002;
+  c.planner.num_samples = 64;
+  const std::string text = io::config_to_text(c);
+  DeployConfig part;
+  CHECK_THROWS_WITH(io::config_from_text(text, part, "f"), Contains("unknown setting"));
+  io::config_from_text(text, part, "f", io::UnknownKeys::skip);
+  CHECK(part == c.deploy());
+  CHECK_THROWS_WITH(io::config_from_text("model.discount = high\n", part, "f", io::UnknownKeys::skip),
+                    Contains("not a valid value"));
+}
+
 TEST_CASE("malformed configuration text is rejected with the line and the key", "[config]") {
   AgentConfig c;
   CHECK_THROWS_WITH(io::config_from_text("batch_size = 12\nbatch_sise = 3\n", c, "run.toml"),

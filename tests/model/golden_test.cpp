@@ -49,9 +49,9 @@ test::Array column_major(const Json& node, Index rows, Index cols) {
   return test::Array{{rows, cols}, std::vector<double>(m.data(), m.data() + m.size())};
 }
 
-void load_parameters(Golden& model, const Json& params) {
+void load_parameters(Golden& learner, const Json& params) {
   std::set<std::string> seen;
-  model.for_each_tensor([&](const std::string& name, const nn::TensorInfo& t, double* p, double*) {
+  learner.for_each_tensor([&](const std::string& name, const nn::TensorInfo& t, double* p, double*) {
     INFO("tensor " << name);
     REQUIRE(params.contains(name));
     const test::Array a = column_major(params.at(name), t.rows, t.cols);
@@ -62,9 +62,9 @@ void load_parameters(Golden& model, const Json& params) {
 }
 
 /// Compares the tensors named in `expected` with the model's parameters (or gradients).
-void check_tensors(Golden& model, const Json& expected, bool gradients, const std::string& what) {
+void check_tensors(Golden& learner, const Json& expected, bool gradients, const std::string& what) {
   int compared = 0;
-  model.for_each_tensor([&](const std::string& name, const nn::TensorInfo& t, double* p, double* g) {
+  learner.for_each_tensor([&](const std::string& name, const nn::TensorInfo& t, double* p, double* g) {
     if (!expected.contains(name)) return;
     const double* data = gradients ? g : p;
     REQUIRE(data != nullptr);
@@ -89,10 +89,10 @@ TrainingBatch<kTiny, double> golden_batch() {
 
 nn::Batch<double, 2> golden_noise(const char* key) { return array(golden().at("batch").at(key)).batch(); }
 
-Golden golden_model(LearnerConfig config = golden_config()) {
-  Golden model(golden_model_config(), config, 0);
-  load_parameters(model, golden().at("params_init"));
-  return model;
+Golden golden_learner(LearnerConfig config = golden_config()) {
+  Golden learner(golden_model_config(), config, 0);
+  load_parameters(learner, golden().at("params_init"));
+  return learner;
 }
 
 // Every stage of a network (linear, ln, activation per layer) from the golden input.
@@ -156,7 +156,7 @@ TEST_CASE("golden: configuration and discount", "[golden]") {
 }
 
 TEST_CASE("golden: every network's forward, stage by stage", "[golden]") {
-  Golden learner = golden_model();
+  Golden learner = golden_learner();
   const Inference& model = learner.model();
   const Json& nets = golden().at("nets");
   auto ws = model.make_workspace(kB);
@@ -384,15 +384,15 @@ TEST_CASE("golden: running scale cases", "[golden][math]") {
 }
 
 TEST_CASE("golden: one complete update, step by step", "[golden]") {
-  Golden model = golden_model();
+  Golden learner = golden_learner();
   const auto batch = golden_batch();
   const Json& g = golden();
   const auto eps_td = golden_noise("eps_td");
   const auto eps_pi = golden_noise("eps_pi");
 
   // TD targets.
-  model.compute_td_targets(batch, eps_td);
-  const auto& tr = model.trace();
+  learner.compute_td_targets(batch, eps_td);
+  const auto& tr = learner.trace();
   const Json& td = g.at("td_target");
   check_close("true_zs", tr.true_zs, td.at("true_zs"));
   check_close("td policy_mean", tr.td_policy_mean, td.at("policy_mean"));
@@ -411,14 +411,14 @@ TEST_CASE("golden: one complete update, step by step", "[golden]") {
 
   // Model losses and gradients.
   const Json& mu = g.at("model_update");
-  const auto losses = model.model_forward(batch);
+  const auto losses = learner.model_forward(batch);
   check_close("zs", tr.zs, mu.at("zs"));
   check_close("consistency_per_step",
               Eigen::Map<const Eigen::VectorXd>(tr.consistency_per_step.data(), kH),
               mu.at("consistency_per_step"));
-  check_close("reward_logits", model.reward_logits(), mu.at("reward_logits"));
+  check_close("reward_logits", learner.reward_logits(), mu.at("reward_logits"));
   Eigen::MatrixXd value_logits(101, 2 * kH * kB);
-  value_logits << model.value_logits(0), model.value_logits(1);
+  value_logits << learner.value_logits(0), learner.value_logits(1);
   check_close("value_logits", value_logits, mu.at("value_logits"));
   check_close("reward_ce", tr.reward_ce, mu.at("reward_ce"));
   const Eigen::MatrixXd value_ce = tr.value_ce.transpose();
@@ -428,9 +428,9 @@ TEST_CASE("golden: one complete update, step by step", "[golden]") {
   check_scalar("loss value", losses.value, mu.at("losses").at("value"));
   check_scalar("loss total", losses.total, mu.at("losses").at("total"));
 
-  model.model_backward(batch);
-  check_tensors(model, mu.at("grads"), true, "model grad");
-  const double norm = nn::global_norm<double>({model.model_grads()});
+  learner.model_backward(batch);
+  check_tensors(learner, mu.at("grads"), true, "model grad");
+  const double norm = nn::global_norm<double>({learner.model_grads()});
   check_scalar("model grad_norm", norm, mu.at("grad_norm"));
   check_scalar("model clip_coef", nn::clip_coefficient(norm, 20.0), mu.at("clip_coef"));
   CHECK(mu.at("clip_active").get<bool>() == (nn::clip_coefficient(norm, 20.0) < 1.0));
@@ -439,7 +439,7 @@ TEST_CASE("golden: one complete update, step by step", "[golden]") {
     const Json& cv = mu.at("clip_variant");
     LearnerConfig config = golden_config();
     config.grad_clip_norm = array(cv.at("grad_clip_norm")).scalar();
-    Golden clipped = golden_model(config);
+    Golden clipped = golden_learner(config);
     clipped.compute_td_targets(batch, eps_td);
     clipped.model_forward(batch);
     clipped.model_backward(batch);
@@ -449,16 +449,16 @@ TEST_CASE("golden: one complete update, step by step", "[golden]") {
     check_tensors(clipped, cv.at("params_after"), false, "clip_variant params_after");
   }
 
-  CHECK(model.apply_model_step() == norm);
-  check_tensors(model, mu.at("params_after"), false, "model params_after");
+  CHECK(learner.apply_model_step() == norm);
+  check_tensors(learner, mu.at("params_after"), false, "model params_after");
 
   // Policy step on the rollout latents from before the model step.
   const Json& pu = g.at("policy_update");
   check_close("policy zs", tr.zs.leftCols(kH * kB), pu.at("zs"));
-  const double loss = model.policy_forward(tr.zs.leftCols(kH * kB), batch.expert_mean,
-                                           batch.expert_std, eps_pi, kB, true);
-  check_close("policy mean_raw", model.policy_outputs().topRows(2), pu.at("mean_raw"));
-  check_close("policy log_std_raw", model.policy_outputs().bottomRows(2), pu.at("log_std_raw"));
+  const double loss = learner.policy_forward(tr.zs.leftCols(kH * kB), batch.expert_mean,
+                                             batch.expert_std, eps_pi, kB, true);
+  check_close("policy mean_raw", learner.policy_outputs().topRows(2), pu.at("mean_raw"));
+  check_close("policy log_std_raw", learner.policy_outputs().bottomRows(2), pu.at("log_std_raw"));
   check_close("policy mean", tr.pi_mean, pu.at("mean"));
   check_close("policy log_std", tr.pi_log_std, pu.at("log_std"));
   check_close("policy std", tr.pi_std, pu.at("std"));
@@ -474,37 +474,37 @@ TEST_CASE("golden: one complete update, step by step", "[golden]") {
   check_scalar("scale clamped", tr.scale_step.clamped, sc.at("clamped"));
   check_scalar("scale S_after", tr.scale_step.after, sc.at("S_after"));
   CHECK(tr.scale_step.floor_active == sc.at("floor_active").get<bool>());
-  check_close("policy kl_scaled", tr.kl / model.scale().value(), pu.at("kl_scaled"));
+  check_close("policy kl_scaled", tr.kl / learner.scale().value(), pu.at("kl_scaled"));
   check_close("policy per_step", Eigen::Map<const Eigen::VectorXd>(tr.policy_per_step.data(), kH),
               pu.at("per_step"));
   check_scalar("policy loss", loss, pu.at("loss"));
 
-  model.policy_backward(batch.expert_mean, batch.expert_std, kB);
-  check_tensors(model, pu.at("grads"), true, "policy grad");
-  const double pi_norm = nn::global_norm<double>({model.policy_grads()});
+  learner.policy_backward(batch.expert_mean, batch.expert_std, kB);
+  check_tensors(learner, pu.at("grads"), true, "policy grad");
+  const double pi_norm = nn::global_norm<double>({learner.policy_grads()});
   check_scalar("policy grad_norm", pi_norm, pu.at("grad_norm"));
   check_scalar("policy clip_coef", nn::clip_coefficient(pi_norm, 20.0), pu.at("clip_coef"));
   CHECK(pu.at("clip_active").get<bool>());
-  CHECK(model.apply_policy_step() == pi_norm);
+  CHECK(learner.apply_policy_step() == pi_norm);
   for (const auto& [key, moments] :
-       std::map<std::string, const nn::Arena<double>*>{{"adam_exp_avg", &model.policy_adam().exp_avg},
-                                                       {"adam_exp_avg_sq", &model.policy_adam().exp_avg_sq}}) {
+       std::map<std::string, const nn::Arena<double>*>{{"adam_exp_avg", &learner.policy_adam().exp_avg},
+                                                       {"adam_exp_avg_sq", &learner.policy_adam().exp_avg_sq}}) {
     for (const auto& t : Golden::Policy::tensors()) {
       check_close("policy " + key + " " + t.name, moments->segment(t.offset, t.size()),
                   column_major(pu.at(key).at("policy." + t.name), t.rows, t.cols));
     }
   }
-  check_tensors(model, pu.at("params_after"), false, "policy params_after");
+  check_tensors(learner, pu.at("params_after"), false, "policy params_after");
 
-  model.update_target();
-  check_tensors(model, g.at("target_update").at("params_after"), false, "target params_after");
+  learner.update_target();
+  check_tensors(learner, g.at("target_update").at("params_after"), false, "target params_after");
 }
 
 TEST_CASE("golden: the one-call update gives the same result as the steps", "[golden]") {
-  Golden model = golden_model();
+  Golden learner = golden_learner();
   const auto eps_td = golden_noise("eps_td");
   const auto eps_pi = golden_noise("eps_pi");
-  const auto info = model.update(golden_batch(), UpdatePhase::training, {.td = &eps_td, .policy = &eps_pi});
+  const auto info = learner.update(golden_batch(), UpdatePhase::training, {.td = &eps_td, .policy = &eps_pi});
   const Json& g = golden();
   CHECK_FALSE(info.skipped);
   CHECK(info.policy_updated);
@@ -513,14 +513,14 @@ TEST_CASE("golden: the one-call update gives the same result as the steps", "[go
   check_scalar("update policy loss", info.policy_loss, g.at("policy_update").at("loss"));
   check_scalar("update policy grad norm", info.policy_grad_norm, g.at("policy_update").at("grad_norm"));
   check_scalar("update scale", info.scale, g.at("policy_update").at("scale").at("S_after"));
-  check_tensors(model, g.at("model_update").at("params_after"), false, "params_after");
-  check_tensors(model, g.at("policy_update").at("params_after"), false, "policy params_after");
-  check_tensors(model, g.at("target_update").at("params_after"), false, "target params_after");
+  check_tensors(learner, g.at("model_update").at("params_after"), false, "params_after");
+  check_tensors(learner, g.at("policy_update").at("params_after"), false, "policy params_after");
+  check_tensors(learner, g.at("target_update").at("params_after"), false, "target params_after");
 
   SECTION("missing experts read as N(0, 1)") {
     // The golden batch already has the rule applied where expert_missing is set; the
     // same update with NaN there must give the same policy loss.
-    Golden again = golden_model();
+    Golden again = golden_learner();
     auto batch = golden_batch();
     const test::Array missing = array(g.at("batch").at("expert_missing"));
     for (long i = 0; i < missing.size(); ++i) {

@@ -54,21 +54,21 @@ struct Group {
 TEST_CASE("the complete model loss matches finite differences", "[model][gradient]") {
   LearnerConfig config;
   config.value_dropout = 0.0;
-  Tiny model(model_config(), config, 3);
+  Tiny learner(model_config(), config, 3);
   Rng rng(17);
-  perturb(model.model().model_params(), rng, 0.3);
-  perturb(model.model().policy_params(), rng, 0.3);
-  model.target_value_params() = model.model().model_params().segment(TinyModel::value_offset,
-                                                                     model.target_value_params().size());
+  perturb(learner.model().model_params(), rng, 0.3);
+  perturb(learner.model().policy_params(), rng, 0.3);
+  learner.target_value_params() = learner.model().model_params().segment(TinyModel::value_offset,
+                                                                       learner.target_value_params().size());
   const auto batch = random_batch<kTiny, double>(3, 5, rng);
   nn::Batch<double, 2> eps(2, 15);
   test::fill_normal(eps, rng);
-  model.compute_td_targets(batch, eps);  // targets are constants of the loss
+  learner.compute_td_targets(batch, eps);  // targets are constants of the loss
 
-  model.model_forward(batch);
-  model.model_backward(batch);
-  const nn::Arena<double> analytic = model.model_grads();
-  auto loss = [&] { return model.model_forward(batch).total; };
+  learner.model_forward(batch);
+  learner.model_backward(batch);
+  const nn::Arena<double> analytic = learner.model_grads();
+  auto loss = [&] { return learner.model_forward(batch).total; };
 
   const Group groups[] = {
       {"encoder", TinyModel::encoder_offset, Tiny::Encoder::param_count},
@@ -80,7 +80,7 @@ TEST_CASE("the complete model loss matches finite differences", "[model][gradien
   for (const Group& g : groups) {
     INFO("group " << g.name);
     const Eigen::VectorXd numeric =
-        test::numerical_gradient(loss, model.model().model_params().data() + g.offset, g.size);
+        test::numerical_gradient(loss, learner.model().model_params().data() + g.offset, g.size);
     const Eigen::VectorXd exact = analytic.segment(g.offset, g.size);
     CHECK(exact.norm() > 0.0);
     CHECK(test::relative_error(exact, numeric) < 1e-6);
@@ -88,9 +88,9 @@ TEST_CASE("the complete model loss matches finite differences", "[model][gradien
 }
 
 TEST_CASE("the complete policy loss matches finite differences", "[model][gradient]") {
-  Tiny model(model_config(), LearnerConfig{}, 5);
+  Tiny learner(model_config(), LearnerConfig{}, 5);
   Rng rng(23);
-  perturb(model.model().policy_params(), rng, 0.3);
+  perturb(learner.model().policy_params(), rng, 0.3);
   const Index size = 6;
   const int horizon = 3;
   const auto batch = random_batch<kTiny, double>(horizon, size, rng);
@@ -102,17 +102,17 @@ TEST_CASE("the complete policy loss matches finite differences", "[model][gradie
   auto expert_std = batch.expert_std;
   expert_mean(0, 1) = std::numeric_limits<double>::quiet_NaN();  // read as N(0, 1)
   expert_std(0, 1) = std::numeric_limits<double>::quiet_NaN();
-  model.scale().set_value(1.7);  // held fixed: the scale carries no gradient
+  learner.scale().set_value(1.7);  // held fixed: the scale carries no gradient
 
-  model.policy_forward(zs, expert_mean, expert_std, eps, size, false);
-  model.policy_backward(expert_mean, expert_std, size);
-  const nn::Arena<double> analytic = model.policy_grads();
-  auto loss = [&] { return model.policy_forward(zs, expert_mean, expert_std, eps, size, false); };
+  learner.policy_forward(zs, expert_mean, expert_std, eps, size, false);
+  learner.policy_backward(expert_mean, expert_std, size);
+  const nn::Arena<double> analytic = learner.policy_grads();
+  auto loss = [&] { return learner.policy_forward(zs, expert_mean, expert_std, eps, size, false); };
   const Eigen::VectorXd numeric =
-      test::numerical_gradient(loss, model.model().policy_params().data(), Tiny::policy_param_count);
+      test::numerical_gradient(loss, learner.model().policy_params().data(), Tiny::policy_param_count);
   CHECK(analytic.norm() > 0.0);
   CHECK(test::relative_error(analytic, numeric) < 1e-6);
-  CHECK(model.scale().value() == 1.7);
+  CHECK(learner.scale().value() == 1.7);
 }
 
 TEST_CASE("losses fall on fixed synthetic data", "[model][learning]") {
@@ -122,7 +122,7 @@ TEST_CASE("losses fall on fixed synthetic data", "[model][learning]") {
   // kernels, last/first was 0.24-0.31 (total), 0.35-0.39 (reward), 0.007-0.010
   // (consistency) and 0.008-0.013 (KL), far inside the bounds.
   constexpr Dims kSmall{.obs = 6, .action = 2, .latent = 32, .mlp = 64, .enc = 32};
-  Learner<kSmall, float> model(model_config(), LearnerConfig{}, 1);
+  Learner<kSmall, float> learner(model_config(), LearnerConfig{}, 1);
   Rng rng(99);
   const int h = 3;
   const Index size = 64;
@@ -147,7 +147,7 @@ TEST_CASE("losses fall on fixed synthetic data", "[model][learning]") {
   }
   UpdateInfo<float> first{}, last{};
   for (int step = 0; step < 300; ++step) {
-    const auto info = model.update(batch);
+    const auto info = learner.update(batch);
     REQUIRE_FALSE(info.skipped);
     if (step == 0) first = info;
     last = info;
@@ -164,34 +164,34 @@ TEST_CASE("losses fall on fixed synthetic data", "[model][learning]") {
 }
 
 TEST_CASE("pretraining updates skip the policy step but move the target", "[model]") {
-  Tiny model(model_config(), LearnerConfig{}, 2);
+  Tiny learner(model_config(), LearnerConfig{}, 2);
   Rng rng(4);
   const auto batch = random_batch<kTiny, double>(3, 4, rng);
-  const nn::Arena<double> policy_before = model.model().policy_params();
-  const nn::Arena<double> target_before = model.target_value_params();
-  perturb(model.model().model_params(), rng, 0.05);  // online and target now differ
-  const auto info = model.update(batch, UpdatePhase::pretraining);
+  const nn::Arena<double> policy_before = learner.model().policy_params();
+  const nn::Arena<double> target_before = learner.target_value_params();
+  perturb(learner.model().model_params(), rng, 0.05);  // online and target now differ
+  const auto info = learner.update(batch, UpdatePhase::pretraining);
   CHECK_FALSE(info.policy_updated);
-  CHECK(model.model().policy_params() == policy_before);
-  CHECK(model.target_value_params() != target_before);
-  CHECK(model.scale().value() == 1.0);
+  CHECK(learner.model().policy_params() == policy_before);
+  CHECK(learner.target_value_params() != target_before);
+  CHECK(learner.scale().value() == 1.0);
 }
 
 TEST_CASE("a non-finite loss skips the update and changes nothing", "[model]") {
-  Tiny model(model_config(), LearnerConfig{}, 2);
+  Tiny learner(model_config(), LearnerConfig{}, 2);
   Rng rng(6);
   auto batch = random_batch<kTiny, double>(3, 4, rng);
   batch.reward(0, 2) = std::numeric_limits<double>::quiet_NaN();
-  const nn::Arena<double> params = model.model().model_params();
-  const nn::Arena<double> policy = model.model().policy_params();
-  const nn::Arena<double> target = model.target_value_params();
-  const auto info = model.update(batch);
+  const nn::Arena<double> params = learner.model().model_params();
+  const nn::Arena<double> policy = learner.model().policy_params();
+  const nn::Arena<double> target = learner.target_value_params();
+  const auto info = learner.update(batch);
   CHECK(info.skipped);
-  CHECK(model.model().model_params() == params);
-  CHECK(model.model().policy_params() == policy);
-  CHECK(model.target_value_params() == target);
-  CHECK(model.rest_adam().step == 0);
-  CHECK(model.policy_adam().step == 0);
+  CHECK(learner.model().model_params() == params);
+  CHECK(learner.model().policy_params() == policy);
+  CHECK(learner.target_value_params() == target);
+  CHECK(learner.rest_adam().step == 0);
+  CHECK(learner.policy_adam().step == 0);
 }
 
 TEST_CASE("initialisation follows docs/algorithm.md, with the reference value option", "[model][init]") {

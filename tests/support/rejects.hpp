@@ -3,7 +3,7 @@
 
 #include <catch2/catch.hpp>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
 
 namespace bmpc::test {
 

@@ -2,9 +2,9 @@
 // The environment adapter: a Task behind the bmpc environment concept, one dm_control
 // control step per step() (DmcEnv adds TD-MPC2's action repeat of 2).
 
+#include <bmpc/core/error.hpp>
 #include <bmpc/env/environment.hpp>
 #include <bmpc/env/wrappers.hpp>
-#include <bmpc/error.hpp>
 
 #include <algorithm>
 #include <array>

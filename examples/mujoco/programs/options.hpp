@@ -4,8 +4,8 @@
 
 #include <bmpc/agent/config.hpp>
 #include <bmpc/agent/trainer_config.hpp>
+#include <bmpc/core/dims.hpp>
 #include <bmpc/distributed/communicator.hpp>
-#include <bmpc/model/dims.hpp>
 #include <bmpc/model/recipe.hpp>
 
 #include <filesystem>

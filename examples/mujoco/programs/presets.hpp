@@ -3,7 +3,7 @@
 // cartpole-swingup run with the default planning and reanalysis fits an afternoon on two
 // cores (docs/results.md); the others are the library's presets.
 
-#include <bmpc/model/dims.hpp>
+#include <bmpc/core/dims.hpp>
 
 namespace programs {
 

@@ -20,18 +20,18 @@
 
 #include "bmpc/agent/config.hpp"
 #include "bmpc/buffer/replay_buffer.hpp"
+#include "bmpc/core/dims.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/distributed/communicator.hpp"
+#include "bmpc/distributed/thread_pool.hpp"
 #include "bmpc/env/environment.hpp"
-#include "bmpc/error.hpp"
 #include "bmpc/io/checkpoint.hpp"
 #include "bmpc/io/config_text.hpp"
 #include "bmpc/io/state.hpp"
 #include "bmpc/math/random.hpp"
-#include "bmpc/model/dims.hpp"
 #include "bmpc/model/learner.hpp"
 #include "bmpc/model/model.hpp"
 #include "bmpc/planning/mppi.hpp"
-#include "bmpc/distributed/thread_pool.hpp"
 
 namespace bmpc {
 

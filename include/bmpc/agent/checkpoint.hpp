@@ -1,14 +1,17 @@
 #pragma once
 /// \file
-/// \brief Saving and loading a whole Agent (docs/checkpoints.md), and exporting its
-/// inference model for deployment. A Trainer adds its own sections (its position and
-/// settings) to the same files.
+/// \brief Saving and loading a whole Agent (docs/checkpoints.md), exporting its
+/// inference model for deployment (read back by bmpc/deploy/), and the configuration
+/// either file records. A Trainer adds its own sections (its position and settings) to
+/// the same files.
 
 #include <filesystem>
 
 #include "bmpc/agent/agent.hpp"
-#include "bmpc/deploy/model_file.hpp"
+#include "bmpc/agent/config.hpp"
 #include "bmpc/io/checkpoint.hpp"
+#include "bmpc/io/config_text.hpp"
+#include "bmpc/io/state.hpp"
 
 namespace bmpc {
 
@@ -44,10 +47,30 @@ void load_checkpoint(Agent<D>& agent, const std::filesystem::path& path) {
 }
 
 /// Writes the agent's inference model and configuration as a small file for
-/// deployment (bmpc::Policy, bmpc::load_model): no learner, no buffer.
+/// deployment (bmpc::Policy, bmpc::load_model): no learner, no buffer. Atomic and
+/// durable; throws NumericError (and leaves the file as it was) when the weights are
+/// not finite.
 template <Dims D>
 void export_policy(const Agent<D>& agent, const std::filesystem::path& path) {
-  export_policy(agent.model(), agent.config(), path);
+  if (!state::all_finite(agent.model())) {
+    throw NumericError("export_policy: the weights are not finite; " + path.string() + " is left as it was");
+  }
+  io::CheckpointWriter out(io::FileHeader::of(io::FileKind::model, D, sizeof(float)));
+  out.add_text("config.agent", io::config_to_text(agent.config()));
+  io::write_state(out, agent.model());
+  out.save(path);
+}
+
+/// The configuration a checkpoint or exported file records (section "config.agent");
+/// throws CheckpointError when it is missing or malformed.
+inline AgentConfig read_agent_config(const io::CheckpointReader& in) {
+  AgentConfig config;
+  try {
+    io::config_from_text(in.section("config.agent"), config, "section 'config.agent'");
+  } catch (const ConfigError& e) {
+    in.fail(e.what());
+  }
+  return config;
 }
 
 }  // namespace bmpc

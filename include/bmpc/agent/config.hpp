@@ -9,9 +9,11 @@
 #include <cstdint>
 #include <string>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
+#include "bmpc/deploy/config.hpp"
 #include "bmpc/io/config_text.hpp"
 #include "bmpc/model/config.hpp"
+#include "bmpc/model/learner_config.hpp"
 #include "bmpc/model/recipe.hpp"
 #include "bmpc/planning/config.hpp"
 
@@ -65,6 +67,9 @@ struct AgentConfig {
     v.field("weight_check_every", weight_check_every,
             "updates between the checks that every rank holds the same weights (several processes; 0: never)");
   }
+
+  /// The settings a deployed model of this agent is used with: its model's and its planner's.
+  DeployConfig deploy() const { return {model, planner}; }
 
   /// Fills the derived defaults for a run of `total_steps` (γ from the episode length
   /// unless set, the seed phase, the buffer capacity) and validates everything.

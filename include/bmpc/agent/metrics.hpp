@@ -13,7 +13,7 @@
 #include <string_view>
 
 #include "bmpc/agent/observer.hpp"
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/io/config_text.hpp"
 #include "bmpc/io/file.hpp"
 

@@ -1,16 +1,16 @@
 #pragma once
 /// \file
-/// \brief What the training loop reports as it runs (docs/training.md, "Observers"):
-/// the run's position, the summary of an episode and of an evaluation, and the observer
-/// interface through which the progress line, metrics.csv, video recording and an
-/// application's own logging or early stopping see them.
+/// \brief What the training loop reports as it runs (docs/configuration.md,
+/// "Observers"): the run's position, the summary of an episode and of an evaluation, and
+/// the observer interface through which the progress line, metrics.csv, video recording
+/// and an application's own logging or early stopping see them.
 
 #include <cstdint>
 #include <filesystem>
 
 #include "bmpc/agent/config.hpp"
 #include "bmpc/agent/trainer_config.hpp"
-#include "bmpc/io/state.hpp"
+#include "bmpc/core/state_entry.hpp"
 #include "bmpc/model/training_batch.hpp"
 
 namespace bmpc {

@@ -23,9 +23,8 @@
 #include "bmpc/agent/observer.hpp"
 #include "bmpc/agent/progress.hpp"
 #include "bmpc/agent/trainer_config.hpp"
-#include "bmpc/deploy/model_file.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/env/environment.hpp"
-#include "bmpc/error.hpp"
 #include "bmpc/io/checkpoint.hpp"
 #include "bmpc/io/config_text.hpp"
 #include "bmpc/io/file.hpp"
@@ -181,7 +180,7 @@ class Trainer {
       io::keep_file_as(checkpoint_path(), previous_checkpoint_path(checkpoint_path()), "Trainer");
     }
     save_training_checkpoint(agent_, config_, state_, checkpoint_path());
-    if (config_.export_policy) export_policy(agent_.model(), agent_.config(), policy_path());
+    if (config_.export_policy) export_policy(agent_, policy_path());
     last_checkpoint_ = state_.step;
     notify([&](TrainerObserver& o) { o.on_checkpoint(info(), checkpoint_path()); });
   }

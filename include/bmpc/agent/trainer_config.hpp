@@ -9,7 +9,7 @@
 #include <filesystem>
 #include <string>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
 
 namespace bmpc {
 

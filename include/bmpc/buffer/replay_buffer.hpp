@@ -15,9 +15,9 @@
 #include <string>
 #include <vector>
 
-#include "bmpc/error.hpp"
-#include "bmpc/math/random.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/io/checkpoint.hpp"
+#include "bmpc/math/random.hpp"
 #include "bmpc/model/training_batch.hpp"
 #include "bmpc/nn/tensor.hpp"
 

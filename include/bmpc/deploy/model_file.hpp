@@ -1,51 +1,26 @@
 #pragma once
 /// \file
-/// \brief Exported models (docs/deployment.md): `export_policy()` writes an inference
-/// model and the configuration it was trained with; `load_model()` reads one back, from
-/// an exported file or from a training checkpoint, for a planner that needs neither a
-/// learner nor a replay buffer.
+/// \brief Exported models read back (docs/deployment.md): `load_model()` reads an
+/// inference model and the settings it was trained with (a DeployConfig), from an
+/// exported file or from a training checkpoint, for a planner that needs neither a
+/// learner nor a replay buffer. Both files are written by the agent
+/// (bmpc/agent/checkpoint.hpp: export_policy, save_checkpoint).
 
 #include <filesystem>
-#include <string>
 
-#include "bmpc/agent/config.hpp"
+#include "bmpc/deploy/config.hpp"
 #include "bmpc/io/checkpoint.hpp"
 #include "bmpc/io/config_text.hpp"
 #include "bmpc/model/model.hpp"
 
 namespace bmpc {
 
-/// Writes `model` and the configuration it was trained with (`config`) to `path`
-/// atomically and durably. Throws NumericError when the weights are not finite.
-template <Dims D>
-void export_policy(const Model<D, float>& model, const AgentConfig& config, const std::filesystem::path& path) {
-  if (!state::all_finite(model)) {
-    throw NumericError("export_policy: the weights are not finite; " + path.string() + " is left as it was");
-  }
-  io::CheckpointWriter out(io::FileHeader::of(io::FileKind::model, D, sizeof(float)));
-  out.add_text("config.agent", io::config_to_text(config));
-  io::write_state(out, model);
-  out.save(path);
-}
-
-/// The configuration a checkpoint or exported file records (section "config.agent");
-/// throws CheckpointError when it is missing or malformed.
-inline AgentConfig read_agent_config(const io::CheckpointReader& in) {
-  AgentConfig config;
-  try {
-    io::config_from_text(in.section("config.agent"), config, "section 'config.agent'");
-  } catch (const ConfigError& e) {
-    in.fail(e.what());
-  }
-  return config;
-}
-
-/// \brief An inference model read from a file, with the configuration it was trained
-/// with (its planner settings build a matching Mppi).
+/// \brief An inference model read from a file, with the settings it was trained with
+/// (its planner settings build a matching Mppi).
 template <Dims D>
 struct ModelFile {
   Model<D, float> model;  ///< the weights and their settings
-  AgentConfig config;     ///< everything the file records; config.planner for the planner
+  DeployConfig config;    ///< the model's and the planner's settings; config.planner for the planner
 };
 
 /// Reads the inference model of an exported file or of a training checkpoint. Throws
@@ -54,10 +29,12 @@ struct ModelFile {
 template <Dims D>
 ModelFile<D> load_model(const io::CheckpointReader& in) {
   in.require_layout(D, sizeof(float));
-  AgentConfig config = read_agent_config(in);
+  DeployConfig config;
   try {
-    config.model.validate();
-    config.planner.validate();
+    // The section is the agent's whole configuration: the learner's and the agent's
+    // own settings are not read here.
+    io::config_from_text(in.section("config.agent"), config, "section 'config.agent'", io::UnknownKeys::skip);
+    config.validate();
   } catch (const ConfigError& e) {
     in.fail(e.what());
   }

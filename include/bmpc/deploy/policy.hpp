@@ -7,10 +7,10 @@
 #include <cstddef>
 #include <filesystem>
 
-#include "bmpc/detail/macros.hpp"
+#include "bmpc/core/macros.hpp"
+#include "bmpc/core/state_entry.hpp"
 #include "bmpc/env/environment.hpp"
 #include "bmpc/io/checkpoint.hpp"
-#include "bmpc/io/state.hpp"
 #include "bmpc/model/model.hpp"
 #include "bmpc/model/networks.hpp"
 #include "bmpc/model/policy_head.hpp"
@@ -74,7 +74,8 @@ class Policy {
 
   /// The action for `obs`: tanh(μ_raw) of the policy at encoder(obs). A non-finite
   /// observation, or finite weights whose forward overflows, gives the zero action
-  /// (counted in rejected()), as the agent's act() does. Allocates nothing.
+  /// (counted in rejected()): a controller keeps running where the training agent's
+  /// act() throws NumericError. Allocates nothing.
   BMPC_NONBLOCKING const Action& act(const Obs& obs) noexcept {
     if (!obs.allFinite()) {
       action_.setZero();

@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
+#include "bmpc/core/error.hpp"
 #include "bmpc/distributed/communicator.hpp"
-#include "bmpc/error.hpp"
 
 namespace bmpc {
 

@@ -10,7 +10,7 @@
 #include <thread>
 #include <vector>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
 
 namespace bmpc {
 

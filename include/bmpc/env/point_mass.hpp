@@ -12,8 +12,8 @@
 #include <cmath>
 #include <cstdint>
 
+#include "bmpc/core/error.hpp"
 #include "bmpc/env/environment.hpp"
-#include "bmpc/error.hpp"
 #include "bmpc/math/random.hpp"
 
 namespace bmpc {

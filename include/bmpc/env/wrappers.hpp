@@ -5,8 +5,8 @@
 #include <cstdint>
 #include <utility>
 
+#include "bmpc/core/error.hpp"
 #include "bmpc/env/environment.hpp"
-#include "bmpc/error.hpp"
 
 namespace bmpc {
 

@@ -19,10 +19,10 @@
 #include <utility>
 #include <vector>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/dims.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/io/file.hpp"
 #include "bmpc/io/state.hpp"
-#include "bmpc/model/dims.hpp"
 
 namespace bmpc {
 

@@ -15,7 +15,7 @@
 #include <system_error>
 #include <type_traits>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
 
 namespace bmpc::io {
 
@@ -160,13 +160,20 @@ std::string config_to_text(Config config) {
   return std::move(w.text);
 }
 
+/// What config_from_text does with a key that the configuration does not have.
+enum class UnknownKeys {
+  reject,  ///< an error: the text is this configuration's
+  skip,    ///< passed over: the configuration is a part of the text's (a DeployConfig of an agent's)
+};
+
 /// \brief Sets the fields named in `text` (`key = value` lines; blank lines, `#`
 /// comments and `[table]` headers, which prefix the keys that follow, are allowed);
 /// fields not named keep their values. Throws ConfigError naming `source` and the line
-/// for a malformed line, an unknown key or a value of the wrong type, and then leaves
-/// `config` as it was.
+/// for a malformed line, an unknown key (unless `unknown` is skip) or a value of the
+/// wrong type, and then leaves `config` as it was.
 template <typename Config>
-void config_from_text(std::string_view text, Config& config, const std::string& source) {
+void config_from_text(std::string_view text, Config& config, const std::string& source,
+                      UnknownKeys unknown = UnknownKeys::reject) {
   detail::Reader r;
   r.source = source;
   std::string table;
@@ -198,7 +205,7 @@ void config_from_text(std::string_view text, Config& config, const std::string& 
   }
   Config parsed = config;
   parsed.visit_fields(r);
-  if (!r.values.empty()) {
+  if (unknown == UnknownKeys::reject && !r.values.empty()) {
     throw ConfigError(source + ": unknown setting '" + r.values.begin()->first + "'");
   }
   config = std::move(parsed);

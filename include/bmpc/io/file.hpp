@@ -23,7 +23,7 @@
 #define BMPC_POSIX_FILES 0
 #endif
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
 
 namespace bmpc::io {
 

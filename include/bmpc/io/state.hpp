@@ -1,17 +1,9 @@
 #pragma once
 /// \file
-/// \brief The one way a component's state is reached: a visitor of named tensors and
-/// scalars (docs/design.md, "State"). Every stateful component (inference model,
-/// learner, planner, agent, trainer) has
-///
-/// \code
-/// template <typename V> void visit_state(V&& v);        // and a const overload
-/// \endcode
-///
-/// which calls `v.tensor(name, span, check, kind)` for each block of numbers and
-/// `v.generator(name, rng)` for each random generator. The finiteness check, the
-/// last-good-state copy and restore (here) and checkpoint save and load
-/// (bmpc/io/checkpoint.hpp) are visitors, so no list of fields is kept by hand.
+/// \brief The visitors over a component's state (docs/design.md, "State"): whether its
+/// values obey their rules, whether the trainable ones are finite, and the last good
+/// state's copy and restore. Checkpoint save and load (bmpc/io/checkpoint.hpp) are
+/// visitors too; what a component hands them is bmpc/core/state_entry.hpp's.
 
 #include <cmath>
 #include <cstddef>
@@ -22,42 +14,14 @@
 #include <type_traits>
 #include <vector>
 
-#include "bmpc/detail/macros.hpp"
+#include "bmpc/core/macros.hpp"
+#include "bmpc/core/state_entry.hpp"
 #include "bmpc/math/random.hpp"
 
-namespace bmpc {
-
-/// What the values of a state entry must satisfy; checked when a checkpoint is loaded.
-enum class Check {
-  finite,        ///< every value finite
-  non_negative,  ///< finite and ≥ 0 (Adam's second moments)
-  positive,      ///< finite and > 0 (running scales)
-  count,         ///< an integer in [0, 2^53] (steps, counters)
-  flag,          ///< 0 or 1
-};
-
-/// What an entry is to the rest of the library.
-enum class Kind {
-  trainable,    ///< weights, optimiser moments and steps, scales: the last good state
-  bookkeeping,  ///< counters, warm starts and the like
-};
-
-namespace state {
+namespace bmpc::state {
 
 /// Largest count a state entry may hold: beyond 2^53 it cannot come from a run.
 inline constexpr std::int64_t max_count = std::int64_t{1} << 53;
-
-/// A span over a dense Eigen object or block with unit stride (const for const objects).
-template <typename E>
-auto span(E&& e) noexcept {
-  return std::span(e.data(), static_cast<std::size_t>(e.size()));
-}
-
-/// A span over one value.
-template <typename T>
-std::span<T> one(T& x) noexcept {
-  return std::span<T>(&x, 1);
-}
 
 /// Whether `values` satisfy `check`; `why` names the rule broken otherwise.
 template <typename T>
@@ -170,5 +134,4 @@ class Snapshot {
   bool captured_ = false;
 };
 
-}  // namespace state
-}  // namespace bmpc
+}  // namespace bmpc::state

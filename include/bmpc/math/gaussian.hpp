@@ -6,7 +6,7 @@
 
 #include <cmath>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
 
 namespace bmpc {
 

@@ -7,8 +7,8 @@
 #include <cmath>
 #include <vector>
 
-#include "bmpc/detail/macros.hpp"
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
+#include "bmpc/core/macros.hpp"
 
 namespace bmpc {
 

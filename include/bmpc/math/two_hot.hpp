@@ -10,8 +10,8 @@
 #include <limits>
 #include <type_traits>
 
-#include "bmpc/detail/macros.hpp"
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
+#include "bmpc/core/macros.hpp"
 
 namespace bmpc {
 

@@ -22,14 +22,15 @@
 #include <utility>
 #include <vector>
 
+#include "bmpc/core/error.hpp"
+#include "bmpc/core/state_entry.hpp"
 #include "bmpc/distributed/communicator.hpp"
 #include "bmpc/distributed/thread_pool.hpp"
-#include "bmpc/error.hpp"
-#include "bmpc/io/state.hpp"
 #include "bmpc/math/gaussian.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/math/running_scale.hpp"
 #include "bmpc/model/config.hpp"
+#include "bmpc/model/learner_config.hpp"
 #include "bmpc/model/model.hpp"
 #include "bmpc/model/policy_head.hpp"
 #include "bmpc/model/training_batch.hpp"

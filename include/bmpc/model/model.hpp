@@ -10,12 +10,12 @@
 #include <array>
 #include <cstdint>
 
-#include "bmpc/detail/macros.hpp"
-#include "bmpc/io/state.hpp"
+#include "bmpc/core/dims.hpp"
+#include "bmpc/core/macros.hpp"
+#include "bmpc/core/state_entry.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/math/two_hot.hpp"
 #include "bmpc/model/config.hpp"
-#include "bmpc/model/dims.hpp"
 #include "bmpc/model/networks.hpp"
 #include "bmpc/model/policy_head.hpp"
 #include "bmpc/nn/init.hpp"

@@ -5,7 +5,7 @@
 
 #include <utility>
 
-#include "bmpc/model/dims.hpp"
+#include "bmpc/core/dims.hpp"
 #include "bmpc/nn/activation.hpp"
 #include "bmpc/nn/linear.hpp"
 #include "bmpc/nn/mlp.hpp"

@@ -7,7 +7,7 @@
 
 #include <array>
 
-#include "bmpc/model/dims.hpp"
+#include "bmpc/core/dims.hpp"
 
 namespace bmpc {
 

@@ -4,7 +4,7 @@
 /// buffer), `ModelLosses` and `UpdateInfo`. Kept apart from the learner so that the
 /// buffer does not depend on it.
 
-#include "bmpc/model/dims.hpp"
+#include "bmpc/core/dims.hpp"
 #include "bmpc/nn/tensor.hpp"
 
 namespace bmpc {

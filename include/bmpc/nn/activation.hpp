@@ -9,7 +9,7 @@
 #include <cstddef>
 #include <type_traits>
 
-#include "bmpc/detail/macros.hpp"
+#include "bmpc/core/macros.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/init.hpp"
 #include "bmpc/nn/tensor.hpp"

@@ -19,7 +19,7 @@
 #include <libxsmm.h>
 #endif
 
-#include "bmpc/detail/macros.hpp"
+#include "bmpc/core/macros.hpp"
 #include "bmpc/nn/tensor.hpp"
 
 namespace bmpc::nn {

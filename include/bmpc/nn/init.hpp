@@ -7,7 +7,7 @@
 
 #include <cmath>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/tensor.hpp"
 

@@ -7,7 +7,7 @@
 #include <cmath>
 #include <cstddef>
 
-#include "bmpc/detail/macros.hpp"
+#include "bmpc/core/macros.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/init.hpp"
 #include "bmpc/nn/tensor.hpp"

@@ -11,7 +11,7 @@
 #include <utility>
 #include <vector>
 
-#include "bmpc/detail/macros.hpp"
+#include "bmpc/core/macros.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/gemm.hpp"
 #include "bmpc/nn/init.hpp"

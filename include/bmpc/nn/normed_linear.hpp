@@ -5,7 +5,7 @@
 
 #include <Eigen/Core>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/activation.hpp"
 #include "bmpc/nn/init.hpp"

@@ -9,8 +9,8 @@
 #include <cstdint>
 #include <initializer_list>
 
-#include "bmpc/detail/macros.hpp"
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
+#include "bmpc/core/macros.hpp"
 #include "bmpc/nn/tensor.hpp"
 
 namespace bmpc::nn {

@@ -7,7 +7,7 @@
 #include <cmath>
 #include <string>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
 
 namespace bmpc {
 

@@ -14,14 +14,14 @@
 #include <numeric>
 #include <vector>
 
-#include "bmpc/detail/macros.hpp"
-#include "bmpc/error.hpp"
-#include "bmpc/io/state.hpp"
+#include "bmpc/core/error.hpp"
+#include "bmpc/core/macros.hpp"
+#include "bmpc/core/state_entry.hpp"
+#include "bmpc/distributed/thread_pool.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/tensor.hpp"
 #include "bmpc/planning/config.hpp"
 #include "bmpc/planning/model_concept.hpp"
-#include "bmpc/distributed/thread_pool.hpp"
 
 namespace bmpc {
 

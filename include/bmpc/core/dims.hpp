@@ -13,7 +13,7 @@ enum class ValueInput {
 };
 
 /// \brief Every compile-time size of an agent, as one structural value usable as a
-/// template argument: `WorldModel<Dims{.obs = 24, .action = 6, .latent = 128}>`.
+/// template argument: `Model<Dims{.obs = 24, .action = 6, .latent = 128}>`.
 /// Defaults are docs/algorithm.md's (§1.2): enc 256, mlp 512, latent 512, 2 encoder layers,
 /// 2 value nets, 101 bins, SimNorm groups of 8.
 struct Dims {
