@@ -9,7 +9,8 @@
 #include <cstdint>
 #include <string>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
+#include "bmpc/deploy/config.hpp"
 #include "bmpc/io/config_text.hpp"
 #include "bmpc/learn/config.hpp"
 #include "bmpc/model/config.hpp"
@@ -66,6 +67,9 @@ struct AgentConfig {
     v.field("weight_check_every", weight_check_every,
             "updates between the checks that every rank holds the same weights (several processes; 0: never)");
   }
+
+  /// The settings a deployed model of this agent is used with: its model's and its planner's.
+  DeployConfig deploy() const { return {model, planner}; }
 
   /// Fills the derived defaults for a run of `total_steps` (γ from the episode length
   /// unless set, the seed phase, the buffer capacity) and validates everything.

@@ -7,9 +7,9 @@
 #include <cmath>
 #include <string>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/dims.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/model/config.hpp"
-#include "bmpc/model/dims.hpp"
 #include "bmpc/model/recipe.hpp"
 
 namespace bmpc {

@@ -19,10 +19,10 @@
 #include <type_traits>
 #include <vector>
 
+#include "bmpc/core/error.hpp"
+#include "bmpc/core/state_entry.hpp"
 #include "bmpc/distributed/communicator.hpp"
 #include "bmpc/distributed/thread_pool.hpp"
-#include "bmpc/error.hpp"
-#include "bmpc/io/state.hpp"
 #include "bmpc/learn/config.hpp"
 #include "bmpc/learn/imitation.hpp"
 #include "bmpc/learn/max_q.hpp"

@@ -16,7 +16,9 @@ template <Dims D, typename S>
 struct QPairData {
   static constexpr int input_dim = D.latent + D.action;  ///< rows of [z; a]
   using Value = typename Model<D, S>::Value;             ///< one Q member
-  nn::Batch<S, input_dim> input, d_input, d_member;  ///< [z_t; a_t] and its gradients
+  nn::Batch<S, input_dim> input;                     ///< [z_t; a_t]
+  nn::Batch<S, input_dim> d_input;                   ///< ∂loss/∂[z_t; a_t] of the pair
+  nn::Batch<S, input_dim> d_member;                  ///< of one member
   std::array<typename Value::Tape, 2> tapes;         ///< the pair's training forwards
   Eigen::Matrix<S, 2, Eigen::Dynamic> members;       ///< each member's decoded Q
   nn::Batch<S, D.num_bins> d_logits;                 ///< ∂loss/∂logits of a member

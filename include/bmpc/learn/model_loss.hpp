@@ -54,9 +54,11 @@ struct ModelLoss {
     Tapes tapes;                                         ///< the training forwards
     Batch<D.num_bins> d_reward_logits;                   ///< ∂/∂ reward logits (unweighted after forward)
     std::array<Batch<D.num_bins>, D.num_q> d_value_logits;  ///< ∂/∂ each member's logits
-    Batch<D.latent> dz, dz_termination;                  ///< ∂/∂z_t
+    Batch<D.latent> dz;                                  ///< ∂/∂z_t
+    Batch<D.latent> dz_termination;                      ///< ∂/∂z_{t+1} through the termination head
     Batch<value_input_dim> dz_value;                     ///< ∂/∂ a member's input
-    Batch<za_dim> dza, dza_step;                         ///< ∂/∂[z_t, a_t]
+    Batch<za_dim> dza;                                   ///< ∂/∂[z_t, a_t] through the reward net
+    Batch<za_dim> dza_step;                              ///< ∂/∂[z_t, a_t] of one step through the dynamics
     Batch<1> d_termination;                              ///< ∂/∂ termination logits
   };
 

@@ -22,7 +22,8 @@ namespace bmpc::learn {
 /// \tparam S scalar type
 template <typename S>
 struct ShardBase {
-  nn::Index first = 0, size = 0;  ///< the sequences [first, first + size) of the batch
+  nn::Index first = 0;            ///< the first of its sequences in the batch
+  nn::Index size = 0;             ///< its sequences: [first, first + size)
   S weight = 1;                   ///< size / batch size
   Rng own_rng;                    ///< dropout with several shards
   Rng* rng = nullptr;             ///< dropout: own_rng, or the learner's generator (see Shards::prepare)

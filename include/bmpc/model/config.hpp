@@ -9,9 +9,8 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <string>
 
-#include "bmpc/error.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/math/gaussian.hpp"
 #include "bmpc/model/recipe.hpp"
 

@@ -4,18 +4,18 @@
 /// reward, value ensemble (V(z), or Q(z, a) for the Q-iteration recipes), one or two
 /// policies and, for episodic tasks, a termination head; their parameters and the
 /// allocation-free inference calls. It satisfies PlanningModel, and it is what
-/// deployment loads; the learner (bmpc/model/learner.hpp) trains it.
+/// deployment loads; the learner (bmpc/learn/learner.hpp) trains it.
 
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
 
-#include "bmpc/detail/macros.hpp"
-#include "bmpc/io/state.hpp"
+#include "bmpc/core/dims.hpp"
+#include "bmpc/core/macros.hpp"
+#include "bmpc/core/state_entry.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/math/two_hot.hpp"
 #include "bmpc/model/config.hpp"
-#include "bmpc/model/dims.hpp"
 #include "bmpc/model/networks.hpp"
 #include "bmpc/model/policy_head.hpp"
 #include "bmpc/nn/init.hpp"

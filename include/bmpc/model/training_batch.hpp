@@ -4,8 +4,8 @@
 /// buffer), `ModelLosses` and `UpdateInfo`. Kept apart from the learner so that the
 /// buffer does not depend on it.
 
-#include "bmpc/error.hpp"
-#include "bmpc/model/dims.hpp"
+#include "bmpc/core/dims.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/nn/tensor.hpp"
 
 namespace bmpc {
