@@ -15,7 +15,6 @@
 #include <bmpc/bmpc.hpp>
 #include <bmpc/planning/mppi.hpp>
 
-#include "../examples/mujoco/programs/presets.hpp"
 #include "flops.hpp"
 #include "peak.hpp"
 #include <chrono>
@@ -178,7 +177,7 @@ void BM_training_agent_policy(benchmark::State& state) {
 
 constexpr Dims k1M = Preset1M<24, 6>;
 constexpr Dims kSmall = PresetSmall<24, 6>;
-constexpr Dims kCpu = programs::PresetCpu<24, 6>;
+constexpr Dims kCpu = PresetCpu<24, 6>;
 
 BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Arg(2)->Iterations(1);
 BENCHMARK(bench::BM_bf16_peak)->Arg(1)->Arg(2)->Iterations(1);

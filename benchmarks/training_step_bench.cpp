@@ -20,7 +20,6 @@
 
 #include <bmpc/bmpc.hpp>
 
-#include "../examples/mujoco/programs/presets.hpp"
 #include "flops.hpp"
 #include "peak.hpp"
 
@@ -134,15 +133,15 @@ void BM_update_traffic(benchmark::State& state) {
       ->Unit(benchmark::kMillisecond)
 
 BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Arg(2)->Iterations(1);
-BMPC_TRAINING_STEP((programs::PresetCpu<5, 1>), 6);
-BMPC_TRAINING_STEP((programs::PresetCpu<24, 6>), 6);
+BMPC_TRAINING_STEP((bmpc::PresetCpu<5, 1>), 6);
+BMPC_TRAINING_STEP((bmpc::PresetCpu<24, 6>), 6);
 BMPC_TRAINING_STEP((PresetSmall<24, 6>), 3);
 BMPC_TRAINING_STEP((Preset1M<24, 6>), 2);
 
 #define BMPC_UPDATE_TRAFFIC(D) \
   BENCHMARK_TEMPLATE(BM_update_traffic, D)->Arg(2)->Arg(8)->Arg(64)->Iterations(2)->Unit(benchmark::kMillisecond)
-BMPC_UPDATE_TRAFFIC((programs::PresetCpu<5, 1>));
-BMPC_UPDATE_TRAFFIC((programs::PresetCpu<24, 6>));
+BMPC_UPDATE_TRAFFIC((bmpc::PresetCpu<5, 1>));
+BMPC_UPDATE_TRAFFIC((bmpc::PresetCpu<24, 6>));
 BMPC_UPDATE_TRAFFIC((PresetSmall<24, 6>));
 BMPC_UPDATE_TRAFFIC((Preset1M<24, 6>));
 BMPC_UPDATE_TRAFFIC((Preset5M<24, 6>));

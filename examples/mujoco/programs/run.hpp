@@ -10,7 +10,6 @@
 
 #include "dmc/control_env.hpp"
 #include "programs/options.hpp"
-#include "programs/presets.hpp"
 #include "programs/recording.hpp"
 #include "programs/report.hpp"
 #include "programs/stop_signal.hpp"

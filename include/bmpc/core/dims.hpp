@@ -83,4 +83,10 @@ inline constexpr Dims Preset5M{.obs = Obs, .action = Action, .latent = 512, .mlp
 template <int Obs, int Action>
 inline constexpr Dims PresetSmall{.obs = Obs, .action = Action, .latent = 64, .mlp = 256, .enc = 128};
 
+/// The size the MuJoCo results and the main job use: enc 64, mlp 64, latent 32, so that
+/// a 100k-step cartpole-swingup run with the default planning and reanalysis fits an
+/// afternoon on two cores (docs/results.md).
+template <int Obs, int Action>
+inline constexpr Dims PresetCpu{.obs = Obs, .action = Action, .latent = 32, .mlp = 64, .enc = 64};
+
 }  // namespace bmpc
