@@ -43,7 +43,7 @@ struct MaxQ {
   /// average Q of the online `pair` there, in training mode (`value_train`'s dropout)
   /// with the current parameters.
   static void forward(const ModelType& model, const Value& value_train, int k, nn::ConstBatchRef<S, D.latent> zs,
-                      const Actions& eps, Pair pair, Trace& tr, Data& data, QData& q, Rng& rng) {
+                      const Actions& eps, MemberPair pair, Trace& tr, Data& data, QData& q, Rng& rng) {
     const nn::Index n = zs.cols();
     const auto& out = model.policy_net().forward_train(model.policy_params(k).data(), zs, data.tape, rng);
     sample_columns(model.config().head(k), out, eps, tr);

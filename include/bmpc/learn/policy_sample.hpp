@@ -15,13 +15,11 @@
 #include "bmpc/math/gaussian.hpp"
 #include "bmpc/math/running_scale.hpp"
 #include "bmpc/model/config.hpp"
+#include "bmpc/model/model.hpp"
 #include "bmpc/model/policy_head.hpp"
 #include "bmpc/nn/tensor.hpp"
 
 namespace bmpc::learn {
-
-/// Two distinct members of an ensemble (as bmpc::MemberPair).
-using Pair = std::array<int, 2>;
 
 /// What one policy step computed (time-major columns).
 /// \tparam A action size
@@ -60,7 +58,7 @@ struct PolicyTrace {
   /// The running scale's last update (set when the step updates the scale).
   typename RunningScale<S>::Step scale_step{};
   /// The online members of a max-Q step.
-  Pair pair{0, 1};
+  MemberPair pair{0, 1};
 };
 
 /// What a policy step keeps between its forward and backward, one per thread.
