@@ -235,7 +235,7 @@ endif()
 
 # The MuJoCo tasks of the examples (no agent inside: cheap to build).
 if(TARGET bmpc_dmc)
-  bmpc_add_test(mujoco_tests mujoco mujoco/tolerance_test.cpp mujoco/tasks_test.cpp)
+  bmpc_add_test(mujoco_tests mujoco mujoco/tolerance_test.cpp mujoco/tasks_test.cpp mujoco/humanoid_test.cpp)
   target_link_libraries(mujoco_tests PRIVATE bmpc_dmc)
   # Headless rendering, PNG and video (examples/mujoco/render/), where it is built.
   if(TARGET bmpc_dmc_render)

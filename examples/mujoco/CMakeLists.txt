@@ -16,7 +16,8 @@ add_library(bmpc_dmc STATIC
   tasks/cup.cpp
   tasks/cheetah.cpp
   tasks/walker.cpp
-  tasks/hopper.cpp)
+  tasks/hopper.cpp
+  tasks/humanoid.cpp)
 target_include_directories(bmpc_dmc PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bmpc_dmc PUBLIC bmpc::bmpc mujoco::mujoco)
 target_compile_options(bmpc_dmc PRIVATE -Wall -Wextra -Wpedantic)

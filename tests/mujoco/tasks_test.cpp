@@ -20,27 +20,35 @@ namespace {
 
 struct Facts {
   const char* task;
-  int obs, action, dofs, sub_steps;
-  double timestep, total_mass;
+  int obs, action, positions, dofs, sub_steps;
+  double timestep;
+  mjtIntegrator integrator;
+  double total_mass;
 };
+
+constexpr mjtIntegrator kEuler = mjINT_EULER, kRk4 = mjINT_RK4;
 
 // Facts sheet §4 and §6; masses as MuJoCo 2.2.2 compiles the original models.
 const Facts kFacts[] = {
-    {"pendulum-swingup", 3, 1, 1, 1, 0.02, 1.0},
-    {"cartpole-balance", 5, 1, 2, 1, 0.01, 1.1},
-    {"cartpole-swingup", 5, 1, 2, 1, 0.01, 1.1},
-    {"cartpole-balance-episodic", 5, 1, 2, 1, 0.01, 1.1},
-    {"acrobot-swingup", 6, 1, 2, 1, 0.01, 2.0},
-    {"reacher-easy", 6, 2, 2, 1, 0.02, 0.041888 + 0.035605 + 0.0041888},
-    {"reacher-hard", 6, 2, 2, 1, 0.02, 0.041888 + 0.035605 + 0.0041888},
-    {"finger-spin", 9, 2, 3, 2, 0.01, 0.83345 + 0.68678 + 2.45882},
-    {"cup-catch", 8, 2, 4, 10, 0.002, 0.065153 + 0.06545},
-    {"cheetah-run", 17, 6, 9, 1, 0.01, 14.0},
-    {"walker-stand", 24, 6, 9, 10, 0.0025, 28.5403},
-    {"walker-walk", 24, 6, 9, 10, 0.0025, 28.5403},
-    {"walker-run", 24, 6, 9, 10, 0.0025, 28.5403},
-    {"hopper-stand", 15, 4, 7, 4, 0.005, 12.4392},
-    {"hopper-hop", 15, 4, 7, 4, 0.005, 12.4392},
+    {"pendulum-swingup", 3, 1, 1, 1, 1, 0.02, kEuler, 1.0},
+    {"cartpole-balance", 5, 1, 2, 2, 1, 0.01, kRk4, 1.1},
+    {"cartpole-swingup", 5, 1, 2, 2, 1, 0.01, kRk4, 1.1},
+    {"cartpole-balance-episodic", 5, 1, 2, 2, 1, 0.01, kRk4, 1.1},
+    {"acrobot-swingup", 6, 1, 2, 2, 1, 0.01, kRk4, 2.0},
+    {"reacher-easy", 6, 2, 2, 2, 1, 0.02, kEuler, 0.041888 + 0.035605 + 0.0041888},
+    {"reacher-hard", 6, 2, 2, 2, 1, 0.02, kEuler, 0.041888 + 0.035605 + 0.0041888},
+    {"finger-spin", 9, 2, 3, 3, 2, 0.01, kEuler, 0.83345 + 0.68678 + 2.45882},
+    {"cup-catch", 8, 2, 4, 4, 10, 0.002, kEuler, 0.065153 + 0.06545},
+    {"cheetah-run", 17, 6, 9, 9, 1, 0.01, kEuler, 14.0},
+    {"walker-stand", 24, 6, 9, 9, 10, 0.0025, kEuler, 28.5403},
+    {"walker-walk", 24, 6, 9, 9, 10, 0.0025, kEuler, 28.5403},
+    {"walker-run", 24, 6, 9, 9, 10, 0.0025, kEuler, 28.5403},
+    {"hopper-stand", 15, 4, 7, 7, 4, 0.005, kEuler, 12.4392},
+    {"hopper-hop", 15, 4, 7, 7, 4, 0.005, kEuler, 12.4392},
+    // A free joint: 7 positions (position, quaternion) and 6 velocities.
+    {"humanoid-stand", 67, 21, 28, 27, 5, 0.005, kEuler, 40.844},
+    {"humanoid-walk", 67, 21, 28, 27, 5, 0.005, kEuler, 40.844},
+    {"humanoid-run", 67, 21, 28, 27, 5, 0.005, kEuler, 40.844},
 };
 
 // One control step through the Task interface (the sizes are run-time here).
@@ -71,14 +79,16 @@ TEST_CASE("the task table lists every task with the facts sheet's sizes") {
   }
 }
 
-TEST_CASE("every task compiles with the facts sheet's mass, degrees of freedom and timestep") {
+TEST_CASE("every task compiles with the facts sheet's mass, degrees of freedom, timestep and integrator") {
   for (const Facts& f : kFacts) {
     INFO(f.task);
     auto task = dmc::make_task(f.task);
     const mjModel* m = task->physics().model();
+    CHECK(m->nq == f.positions);
     CHECK(m->nv == f.dofs);
     CHECK(m->nu == f.action);
     CHECK(m->opt.timestep == Approx(f.timestep).epsilon(1e-12));
+    CHECK(m->opt.integrator == f.integrator);
     CHECK(task->physics().total_mass() == Approx(f.total_mass).epsilon(1e-5));
     for (int i = 0; i < m->nu; ++i) {
       CHECK(m->actuator_ctrllimited[i] == 1);

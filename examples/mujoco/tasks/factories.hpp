@@ -22,5 +22,8 @@ std::unique_ptr<Task> walker_walk(TaskInfo info);
 std::unique_ptr<Task> walker_run(TaskInfo info);
 std::unique_ptr<Task> hopper_stand(TaskInfo info);
 std::unique_ptr<Task> hopper_hop(TaskInfo info);
+std::unique_ptr<Task> humanoid_stand(TaskInfo info);
+std::unique_ptr<Task> humanoid_walk(TaskInfo info);
+std::unique_ptr<Task> humanoid_run(TaskInfo info);
 
 }  // namespace dmc::tasks

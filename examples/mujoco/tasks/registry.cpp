@@ -31,6 +31,9 @@ const std::vector<Entry>& table() {
       {{"walker-run", "walker.xml", 24, 6, 10}, tasks::walker_run},
       {{"hopper-stand", "hopper.xml", 15, 4, 4}, tasks::hopper_stand},
       {{"hopper-hop", "hopper.xml", 15, 4, 4}, tasks::hopper_hop},
+      {{"humanoid-stand", "humanoid.xml", 67, 21, 5}, tasks::humanoid_stand},
+      {{"humanoid-walk", "humanoid.xml", 67, 21, 5}, tasks::humanoid_walk},
+      {{"humanoid-run", "humanoid.xml", 67, 21, 5}, tasks::humanoid_run},
   };
   return entries;
 }
