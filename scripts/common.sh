@@ -69,7 +69,7 @@ bmpc_require() {
 # scripts/sweep.sh): training on one machine needs neither MPI, nor rendering, nor tests.
 BMPC_TRAIN_PARTS=(core examples mujoco plots kernels)
 BMPC_TRAIN_OPTIONS=(-DBMPC_REQUIRE_ALL=ON -DBMPC_BUILD_TESTS=OFF -DBMPC_BUILD_EXAMPLES=ON -DBMPC_BUILD_BENCHMARKS=OFF
-  -DBMPC_MPI=OFF -DBMPC_RENDER=OFF -DBMPC_DMC_SIZES="3x1;5x1;6x1;6x2;9x2;8x2;17x6;24x6;15x4")
+  -DBMPC_MPI=OFF -DBMPC_RENDER=OFF -DBMPC_DMC_SIZES="3x1;5x1;6x1;6x2;9x2;8x2;17x6;24x6;15x4;67x21")
 
 # bmpc_build [cmake -D options...] [-- targets...]
 bmpc_build() {

@@ -43,7 +43,7 @@ endif()
 # One agent per observation/action size and preset, each in its own translation unit
 # (an agent instantiation is the expensive part of the build). Task sizes share agents.
 set(BMPC_DMC_PRESETS "cpu;small;1m;5m" CACHE STRING "Model presets compiled into bmpc-train/bmpc-eval")
-set(BMPC_DMC_SIZES "3x1;5x1;6x1;6x2;9x2;8x2;17x6;24x6;15x4" CACHE STRING
+set(BMPC_DMC_SIZES "3x1;5x1;6x1;6x2;9x2;8x2;17x6;24x6;15x4;67x21" CACHE STRING
   "Observation x action sizes compiled into bmpc-train/bmpc-eval (all tasks by default)")
 # Recipes (docs/recipes.md) compiled in, one agent each, of the shape bmpc::recipe_dims
 # gives; a recipe runs on any compiled agent of its shape, so of two recipes with one

@@ -270,7 +270,8 @@ TEST_CASE("every task's camera 0 frames its whole system, also after the runners
   const Case cases[] = {{"pendulum-swingup", 0}, {"cartpole-swingup", 0}, {"acrobot-swingup", 0},
                         {"reacher-hard", 0},     {"finger-spin", 0},      {"cup-catch", 0},
                         {"cheetah-run", 0},      {"cheetah-run", 6},      {"walker-walk", 0},
-                        {"walker-walk", -4},     {"hopper-hop", 0},       {"hopper-hop", 5}};
+                        {"walker-walk", -4},     {"hopper-hop", 0},       {"hopper-hop", 5},
+                        {"humanoid-walk", 0},    {"humanoid-walk", 5}};
   const int size = 200;
   for (const Case& c : cases) {
     INFO(c.task << " at rootx " << c.rootx);
@@ -279,7 +280,11 @@ TEST_CASE("every task's camera 0 frames its whole system, also after the runners
     REQUIRE(physics.model()->ncam >= 1);
     bmpc::Rng rng(9);
     task->initialize_episode(rng);
-    if (c.rootx != 0) physics.data()->qpos[physics.qpos_of("rootx")] = c.rootx;
+    if (c.rootx != 0) {
+      // The humanoid's free joint starts with x; the planar runners have a rootx slide.
+      const bool free = physics.model()->jnt_type[0] == mjJNT_FREE;
+      physics.data()->qpos[free ? 0 : physics.qpos_of("rootx")] = c.rootx;
+    }
     physics.forward();
     Renderer ids(physics, {size, size, ""});
     CHECK(distinct_colours(ids.render(physics)) > 50);
@@ -475,7 +480,8 @@ TEST_CASE("a video runs at one frame per agent step") {
   CHECK(dmc::render::frames_per_second(task->physics(), task->info().sub_steps, dmc::kActionRepeat) == Approx(50));
   const std::pair<const char*, double> rates[] = {{"pendulum-swingup", 25}, {"cup-catch", 25},
                                                   {"walker-run", 20},       {"hopper-hop", 25},
-                                                  {"finger-spin", 25},      {"cheetah-run", 50}};
+                                                  {"finger-spin", 25},      {"cheetah-run", 50},
+                                                  {"humanoid-run", 20}};
   for (const auto& [name, fps] : rates) {
     INFO(name);
     auto t = dmc::make_task(name);
