@@ -43,7 +43,7 @@ void add_random_episodes(Agent<D>& agent) {
       episode.append(Observation<D.obs>::Random(), a, 0.5f, a, Eigen::Matrix<float, D.action, 1>::Constant(0.3f),
                      10.0f);
     }
-    agent.add_episode(episode);
+    agent.observe(episode);
   }
 }
 
@@ -116,7 +116,7 @@ void BM_update_traffic(benchmark::State& state) {
   Agent<D> agent(config, 10'000, pool);
   add_random_episodes(agent);
   CountingGroup group(static_cast<int>(state.range(0)));
-  agent.set_communicator(group);
+  train_together(agent, group);
   agent.update();
   group.reset();
   for (auto _ : state) benchmark::DoNotOptimize(agent.update().model.total);

@@ -103,28 +103,20 @@ void report(const char* what, double rate, long steps, const Latency& l) {
 }
 
 // Mean and standard deviation of the return of `episodes` 50-step point-mass episodes
-// planned with `options` (a = a*), from resets the training never saw.
+// planned with `budget` (a = a*), from resets the training never saw, through the
+// library's episode loop.
 template <typename Planner, typename Model>
-std::pair<double, double> planner_returns(Planner& planner, const Model& model, long episodes,
-                                          std::chrono::nanoseconds budget) {
+bmpc::EvalResult planner_returns(Planner& planner, const Model& model, long episodes, std::chrono::nanoseconds budget) {
   std::vector<double> returns;
   for (long e = 0; e < episodes; ++e) {
     bmpc::PointMass env(50);
-    auto obs = env.reset(5'000'000 + static_cast<std::uint64_t>(e));
-    double total = 0;
-    for (int t = 0; t < 50; ++t) {
-      const auto& plan = planner.plan(model, obs, {.first_step = t == 0, .noise = bmpc::Noise::none, .budget = budget});
-      const auto r = env.step(plan.action);
-      total += r.reward;
-      obs = r.observation;
-    }
-    returns.push_back(total);
+    const bmpc::EpisodeOutcome out = bmpc::run_episode(
+        env, 5'000'000 + static_cast<std::uint64_t>(e), 50, [&](const bmpc::Observation<Model::obs_dim>& obs, bool first) {
+          return &planner.plan(model, obs, {.first_step = first, .noise = bmpc::Noise::none, .budget = budget}).action;
+        });
+    if (out.bad == nullptr) returns.push_back(out.total);
   }
-  double mean = 0, var = 0;
-  for (double r : returns) mean += r;
-  mean /= static_cast<double>(returns.size());
-  for (double r : returns) var += (r - mean) * (r - mean);
-  return {mean, std::sqrt(var / static_cast<double>(returns.size()))};
+  return bmpc::EvalResult::of(returns);
 }
 
 template <bmpc::Dims D>
@@ -174,8 +166,8 @@ int run(const Options& o, const char* name) {
     const auto budgeted = planner_returns(planner, file.model, o.episodes, budget);
     std::printf("returns over %ld episodes (of at most 50): full plan %.2f ± %.2f, %.1f ms budget %.2f ± %.2f "
                 "(%+.1f %%)\n",
-                o.episodes, full.first, full.second, budget_ms, budgeted.first, budgeted.second,
-                full.first != 0 ? 100.0 * (budgeted.first - full.first) / full.first : 0.0);
+                o.episodes, full.mean, full.std, budget_ms, budgeted.mean, budgeted.std,
+                full.mean != 0 ? 100.0 * (budgeted.mean - full.mean) / full.mean : 0.0);
   }
   return 0;
 }

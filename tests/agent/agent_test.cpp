@@ -32,7 +32,7 @@ void fill(TestAgent& agent, int episodes, std::uint64_t seed = 0) {
       ep.append(r.observation, d.action, static_cast<float>(r.reward), d.mean, d.std, d.value);
       if (r.truncated) break;
     }
-    agent.add_episode(ep);
+    agent.observe(ep);
   }
 }
 
@@ -305,8 +305,8 @@ TEST_CASE("agents on two ranks start from rank 0's weights and notice weights th
   second.seed = 2;  // each rank its own seeds
   TestAgent a(light_config(), 600), b(second, 600);
   REQUIRE(a.model().model_params() != b.model().model_params());
-  std::thread other([&] { b.set_communicator(group.rank(1)); });
-  a.set_communicator(group.rank(0));
+  std::thread other([&] { train_together(b, group.rank(1)); });
+  train_together(a, group.rank(0));
   other.join();
   CHECK(a.model().model_params() == b.model().model_params());
   CHECK(a.model().policy_params() == b.model().policy_params());
@@ -318,13 +318,13 @@ TEST_CASE("agents on two ranks start from rank 0's weights and notice weights th
   std::string seen_a, seen_b;
   std::thread check([&] {
     try {
-      b.check_same_weights();
+      check_same_weights(b, group.rank(1));
     } catch (const Error& e) {
       seen_b = e.what();
     }
   });
   try {
-    a.check_same_weights();
+    check_same_weights(a, group.rank(0));
   } catch (const Error& e) {
     seen_a = e.what();
   }

@@ -46,7 +46,7 @@ void fill_random(Agent<D>& agent, int episodes) {
       ep.append(r.observation, d.action, static_cast<float>(r.reward), d.mean, d.std, d.value);
       if (r.truncated) break;
     }
-    agent.add_episode(ep);
+    agent.observe(ep);
   }
 }
 

@@ -38,7 +38,13 @@ int train(const TrainOptions& o) {
   config.seed += 7919ull * static_cast<std::uint64_t>(rank);
   bmpc::ThreadPool pool(o.threads);
   auto agent = std::make_unique<bmpc::Agent<D>>(config, o.trainer.total_steps, pool);
-  if (comm.size() > 1) agent->set_communicator(comm);  // rank 0's weights everywhere
+  // Several processes: rank 0's weights everywhere, and the ranks' run shared.
+  std::unique_ptr<bmpc::RunGroup<D>> group;
+  if (comm.size() > 1) {
+    group = std::make_unique<bmpc::DistributedRun<D>>(*agent, comm);
+  } else {
+    group = std::make_unique<bmpc::RunGroup<D>>();
+  }
 
   bmpc::TrainerConfig run = o.trainer;
   run.output_dir = rank == 0 ? o.out : o.out / rank_folder;
@@ -50,7 +56,7 @@ int train(const TrainOptions& o) {
   run.progress_is_terminal = isatty(fileno(stdout)) != 0;
   run.progress_interval = 15.0;
   run.timing_columns = !o.no_timing;
-  bmpc::Trainer trainer(*agent, train_env, eval_env, run);
+  bmpc::Trainer trainer(*agent, train_env, eval_env, run, *group);
   if (!o.resume.empty()) {
     trainer.resume(rank == 0 ? o.resume : o.resume.parent_path() / rank_folder / o.resume.filename());
   }
@@ -91,33 +97,32 @@ int train(const TrainOptions& o) {
   return trainer.state().step < o.steps && stop_requested.load() ? stopped_exit_code() : 0;
 }
 
-// The returns of `episodes` episodes of `decide(obs, first_step)`; with a recorder, a
-// video of each into v.dir and a filmstrip of the first at `filmstrip`.
-template <typename Env, typename Decide>
-std::vector<double> evaluate_episodes(Env& env, int episodes, long seed, Decide&& decide, EpisodeRecorder* recorder,
+// The returns of `episodes` episodes of `act(obs, first_step)` (a pointer to the action)
+// through the library's episode loop, with the Trainer's evaluation seeds; with a
+// recorder, a video of each into v.dir and a filmstrip of the first at `filmstrip`. An
+// episode with a non-finite observation, reward or action is left out, and said so.
+template <typename Env, typename Act>
+std::vector<double> evaluate_episodes(Env& env, int episodes, long seed, Act&& act, EpisodeRecorder* recorder,
                                       const VideoOptions& v, const std::string& policy,
                                       const std::filesystem::path& filmstrip) {
   std::vector<double> returns;
   const dmc::Physics& physics = env.inner().task().physics();
   for (int e = 0; e < episodes; ++e) {
-    auto obs = env.reset(1'000'000'007ull + static_cast<std::uint64_t>(seed) * 1000 + static_cast<std::uint64_t>(e));
     const std::filesystem::path video = v.dir.empty() ? std::filesystem::path() : v.dir / (policy + "-episode" + std::to_string(e));
     const std::filesystem::path strip = e == 0 ? filmstrip : std::filesystem::path();
     const bool record = recorder != nullptr && (!video.empty() || !strip.empty());
-    if (record) {
-      recorder->begin(video, strip);
-      recorder->frame(physics, 0);
-    }
-    double total = 0;
-    for (int t = 0; t < dmc::kAgentStepsPerEpisode; ++t) {
-      const auto r = env.step(decide(obs, t == 0));
-      total += r.reward;
-      obs = r.observation;
-      if (record) recorder->frame(physics, t + 1);
-      if (r.terminated || r.truncated) break;
-    }
+    if (record) recorder->begin(video, strip);
+    const bmpc::EpisodeOutcome out = bmpc::run_episode(
+        env, bmpc::eval_seed(static_cast<std::uint64_t>(seed), static_cast<std::uint64_t>(e)),
+        dmc::kAgentStepsPerEpisode, act, [&](const auto& s) {
+          if (record && (s.steps == 0 || s.result != nullptr)) recorder->frame(physics, s.steps);
+        });
     if (record) std::printf("%s", recorder->end().c_str());
-    returns.push_back(total);
+    if (out.bad != nullptr) {
+      std::printf("%s episode %d: a non-finite %s after %ld steps; left out\n", policy.c_str(), e, out.bad, out.bad_at);
+      continue;
+    }
+    returns.push_back(out.total);
   }
   return returns;
 }
@@ -152,13 +157,13 @@ int evaluate(const EvalOptions& o) {
   EvalReport report{o.checkpoint.string(), o.task, o.preset, o.step, o.seed, {}};
   if (o.policy != "network") {
     report.policies.push_back({"mpc", evaluate_episodes(env, o.episodes, o.seed, [&](const bmpc::Observation<Obs>& obs, bool first) {
-                                 return planner.plan(file.model, obs, {.first_step = first, .noise = bmpc::Noise::none}).action;
+                                 return &planner.plan(file.model, obs, {.first_step = first, .noise = bmpc::Noise::none}).action;
                                }, recorder.get(), o.video, "mpc", filmstrip_of(o, "mpc"))});
     print_returns("MPC policy", report.policies.back().returns);
   }
   if (o.policy != "mpc") {
     report.policies.push_back({"network", evaluate_episodes(env, o.episodes, o.seed, [&](const bmpc::Observation<Obs>& obs, bool) {
-                                 return policy.act(obs);
+                                 return &policy.act(obs);
                                }, recorder.get(), o.video, "network", filmstrip_of(o, "network"))});
     print_returns("network policy", report.policies.back().returns);
   }

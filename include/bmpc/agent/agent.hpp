@@ -1,12 +1,17 @@
 #pragma once
 /// \file
-/// \brief `Agent<D>`: the learner (with its model), the planner and the replay buffer,
-/// with acting (planner, network policy or random), the update with lazy reanalyze,
-/// the last good state, and the agent's checkpoint sections (docs/algorithm.md §2–§6).
-/// It knows no environment type: the Trainer brings one.
+/// \brief `Agent<D>`: the learner (with its model), the planner and the replay buffer.
+/// It acts (planner, network policy or random), observes (records a transition or an
+/// episode into the buffer) and updates (with lazy reanalyze), keeping the last good
+/// state and its checkpoint sections (docs/algorithm.md §2–§6). It knows no environment
+/// type and no other process: evaluation, checkpoint files and training across
+/// processes are free functions over it (evaluation.hpp, checkpoint.hpp,
+/// distributed_run.hpp).
 
 #include <Eigen/Core>
+#include <array>
 #include <chrono>
+#include <cstddef>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -20,7 +25,6 @@
 
 #include "bmpc/agent/config.hpp"
 #include "bmpc/buffer/replay_buffer.hpp"
-#include "bmpc/distributed/communicator.hpp"
 #include "bmpc/env/environment.hpp"
 #include "bmpc/error.hpp"
 #include "bmpc/io/checkpoint.hpp"
@@ -34,30 +38,6 @@
 #include "bmpc/distributed/thread_pool.hpp"
 
 namespace bmpc {
-
-namespace detail {
-// State visitors of training across processes: rank 0's trainable tensors to every rank,
-// and a hash (the checkpoints' FNV-1a) of the trainable bytes.
-struct BroadcastTrainable {
-  Communicator& comm;
-  template <typename T>
-  void tensor(std::string_view, std::span<T> values, Check, Kind kind) {
-    if constexpr (!std::is_const_v<T>) {
-      if (kind == Kind::trainable) comm.broadcast(std::as_writable_bytes(values), 0);
-    }
-  }
-  void generator(std::string_view, Rng&) noexcept {}
-};
-struct HashTrainable {
-  std::uint64_t h = io::fnv1a({});
-  template <typename T>
-  void tensor(std::string_view, std::span<T> values, Check, Kind kind) noexcept {
-    if (kind != Kind::trainable) return;
-    h = io::fnv1a(std::string_view(reinterpret_cast<const char*>(values.data()), values.size_bytes()), h);
-  }
-  void generator(std::string_view, const Rng&) noexcept {}
-};
-}  // namespace detail
 
 /// \brief How act() chooses an action.
 struct ActOptions {
@@ -81,14 +61,10 @@ class Agent {
   using Index = nn::Index;                        ///< sizes and column indices
   static constexpr Dims dims = D;                 ///< the sizes
 
-  /// What act() chose and, for planner actions, the plan's expert distribution.
-  struct Decision {
-    Action action;       ///< the action to take, in [-1, 1]
-    Action mean;         ///< a* (NaN unless planned)
-    Action std;          ///< σ₀ (NaN unless planned)
-    float value = 0;     ///< G* (NaN unless planned)
-    int iterations = 0;  ///< MPPI iterations run (0 unless planned)
-  };
+  /// What act() chose: the planner's Plan, whose mean a*, std σ₀ and value G* are NaN
+  /// (and iterations 0) for network-policy and random actions.
+  using Decision = typename Planner::Plan;
+  using Episode = bmpc::Episode<D.obs, D.action>;  ///< one recorded episode
 
   /// Builds an agent for a run of `total_steps` (sizes the buffer; see AgentConfig),
   /// planning on the calling thread alone.
@@ -123,15 +99,15 @@ class Agent {
   /// The agent's generator: batch sampling, network-policy noise and random actions.
   Rng& rng() noexcept { return rng_; }
   /// Non-pretraining updates so far (the reanalysis clock).
-  long updates() const noexcept { return static_cast<long>(counters_[0]); }
+  long updates() const noexcept { return count(Counter::updates); }
   /// All updates so far, pretraining included.
-  long total_updates() const noexcept { return static_cast<long>(counters_[1]); }
+  long total_updates() const noexcept { return count(Counter::total_updates); }
   /// Reanalyses run so far.
-  long reanalyses() const noexcept { return static_cast<long>(counters_[2]); }
+  long reanalyses() const noexcept { return count(Counter::reanalyses); }
   /// Updates whose model or policy step was skipped for a non-finite loss or gradient.
-  long skipped_updates() const noexcept { return static_cast<long>(counters_[3]); }
+  long skipped_updates() const noexcept { return count(Counter::skipped_updates); }
   /// Times non-finite weights were found and the last good state was restored.
-  long restored_weights() const noexcept { return static_cast<long>(counters_[4]); }
+  long restored_weights() const noexcept { return count(Counter::restored_weights); }
 
   /// The agent's state (docs/design.md, "State"): the model's, the learner's, the
   /// planner's, then its own counters and generator. The replay buffer writes its own
@@ -177,8 +153,28 @@ class Agent {
     return decision_;
   }
 
+  // ---------------------------------------------------------------- observing
+
+  /// Starts recording an episode at its reset observation.
+  void begin_episode(const Obs& first) { episode_.begin(first); }
+
+  /// \brief Records the transition of the last act(): its action, then the reward and the
+  /// observation it led to (`terminated`: a terminal state). The plan's expert (a*, σ₀,
+  /// G*) is recorded when plans are stored (stores_plans()), NaN otherwise.
+  void observe(const Obs& next, float reward, bool terminated) {
+    if (stores_plans()) {
+      episode_.append(next, decision_.action, reward, decision_.mean, decision_.std, decision_.value, terminated);
+    } else {  // no policy imitates: nothing of the plan is stored (docs/recipes.md §3.8)
+      episode_.append(next, decision_.action, reward, missing_, missing_, std::numeric_limits<float>::quiet_NaN(),
+                      terminated);
+    }
+  }
+
+  /// Stores the episode recorded since begin_episode() in the replay buffer, then check_weights().
+  void end_episode() { observe(episode_); }
+
   /// Stores a finished episode in the replay buffer, then check_weights().
-  void add_episode(const Episode<D.obs, D.action>& episode) {
+  void observe(const Episode& episode) {
     buffer_.add(episode);
     check_weights();
   }
@@ -202,51 +198,16 @@ class Agent {
     const bool pretrain = phase == UpdatePhase::pretraining;
     buffer_.sample(config_.planner.horizon, config_.batch_size, rng_, batch_, records_);
     if (!pretrain) {
-      ++counters_[0];
-      if (stores_plans() && config_.reanalyze_batch_size > 0 && counters_[0] % config_.reanalyze_interval == 0) {
-        reanalyze();
-      }
+      const long n = ++counter(Counter::updates);
+      if (stores_plans() && config_.reanalyze_batch_size > 0 && n % config_.reanalyze_interval == 0) reanalyze();
     }
-    ++counters_[1];
+    ++counter(Counter::total_updates);
     const UpdateInfo<float> info = learner_.update(batch_, phase);
     if (info.skipped || info.policy_skipped) {
-      ++counters_[3];
+      ++counter(Counter::skipped_updates);
       restore_if_corrupt();
     }
-    if (config_.weight_check_every > 0 && counters_[1] % config_.weight_check_every == 0) check_same_weights();
     return info;
-  }
-
-  /// \brief Trains together with the other ranks of `comm` (not owned; docs/distributed.md),
-  /// a collective call: the trainable state (weights, target, optimiser moments, scales)
-  /// becomes rank 0's on every rank, and every update is averaged over the ranks. Each
-  /// rank keeps its own buffer, planner and generators: give the ranks different seeds.
-  void set_communicator(Communicator& comm) {
-    learner_.set_communicator(comm);
-    learner_.model().visit_state(detail::BroadcastTrainable{comm});
-    learner_.visit_state(detail::BroadcastTrainable{comm});
-    keep_good_state();
-    check_same_weights();
-  }
-
-  /// \brief Throws Error unless every rank of the communicator holds the same trainable
-  /// state (a collective call; update() makes it every weight_check_every updates).
-  void check_same_weights() {
-    Communicator& comm = learner_.communicator();
-    if (comm.size() == 1) return;
-    detail::HashTrainable hash;
-    std::as_const(learner_.model()).visit_state(hash);
-    std::as_const(learner_).visit_state(hash);
-    // Each 32-bit half is exact in a double: the sum over the ranks is N times this
-    // rank's halves exactly when every rank has them.
-    const double mine[2] = {static_cast<double>(hash.h >> 32), static_cast<double>(hash.h & 0xffffffffull)};
-    double sum[2] = {mine[0], mine[1]};
-    comm.allreduce_sum(std::span<double>(sum, 2));
-    const double n = comm.size();
-    if (sum[0] != n * mine[0] || sum[1] != n * mine[1]) {
-      throw Error("Agent: the weights of rank " + std::to_string(comm.rank()) + " differ from the other ranks' after update " +
-                  std::to_string(total_updates()) + " (the ranks must run the same binary on the same kind of CPU)");
-    }
   }
 
   /// The last sampled batch.
@@ -289,7 +250,7 @@ class Agent {
   }
 
   /// Throws CheckpointError unless the recipe and the model settings stored in section
-  /// `section` of `in` equal `expected`'s (the first differing line is named).
+  /// `section` of `in` equal `expected`'s (the first differing field is named).
   static void require_same_model(const io::CheckpointReader& in, std::string_view section,
                                  const AgentConfig& expected) {
     AgentConfig stored;
@@ -302,13 +263,9 @@ class Agent {
       in.fail(std::string("it was trained with the recipe ") + names(stored.recipe)[static_cast<int>(stored.recipe)] +
               ", this agent runs " + names(expected.recipe)[static_cast<int>(expected.recipe)]);
     }
-    const std::string a = io::config_to_text(stored.model), b = io::config_to_text(expected.model);
-    if (a == b) return;
-    std::size_t at = 0;
-    while (at < a.size() && at < b.size() && a[at] == b[at]) ++at;
-    const std::size_t line = a.rfind('\n', at) == std::string::npos ? 0 : a.rfind('\n', at) + 1;
-    in.fail("its model settings differ from this agent's: model." + a.substr(line, a.find('\n', line) - line) +
-            " in the file, model." + b.substr(line, b.find('\n', line) - line) + " here");
+    const auto [file, here] = detail::first_difference(stored.model, expected.model);
+    if (file.empty()) return;
+    in.fail("its model settings differ from this agent's: model." + file + " in the file, model." + here + " here");
   }
 
  private:
@@ -336,11 +293,16 @@ class Agent {
     v.generator("agent.rng", self.rng_);
   }
 
+  // The counters, in the order of their checkpoint entry "agent.counters".
+  enum class Counter : std::size_t { updates, total_updates, reanalyses, skipped_updates, restored_weights, count };
+  std::int64_t& counter(Counter c) noexcept { return counters_[static_cast<std::size_t>(c)]; }
+  long count(Counter c) const noexcept { return static_cast<long>(counters_[static_cast<std::size_t>(c)]); }
+
   // Restores the last good state when the weights are not finite; returns whether it did.
   bool restore_if_corrupt() {
     if (weights_finite()) return false;
     good_.restore(model(), learner_);
-    ++counters_[4];
+    ++counter(Counter::restored_weights);
     return true;
   }
 
@@ -352,13 +314,8 @@ class Agent {
     decision_.iterations = 0;
     switch (options.policy) {
       case ActingPolicy::planner: {
-        const auto& plan = planner_.plan(
+        decision_ = planner_.plan(
             model(), obs, PlanOptions{.first_step = options.first_step, .noise = options.noise, .budget = options.budget});
-        decision_.action = plan.action;
-        decision_.mean = plan.mean;
-        decision_.std = plan.std;
-        decision_.value = plan.value;
-        decision_.iterations = plan.iterations;
         break;
       }
       case ActingPolicy::network: {
@@ -408,7 +365,7 @@ class Agent {
         batch_.expert_std.col(t * b + s) = reanalysis_std_.col(c);
       }
     }
-    ++counters_[2];
+    ++counter(Counter::reanalyses);
   }
 
   AgentConfig config_;
@@ -423,14 +380,15 @@ class Agent {
   nn::Batch<float, D.action> act_a_ = nn::Batch<float, D.action>(D.action, 1);
   nn::Batch<float, D.action> act_eps_ = nn::Batch<float, D.action>(D.action, 1);
   Decision decision_;
+  Episode episode_;  // the episode being recorded (begin_episode, observe, end_episode)
+  const Action missing_ = Action::Constant(std::numeric_limits<float>::quiet_NaN());
   TrainingBatch<D, float> batch_;
   Eigen::Matrix<Index, Eigen::Dynamic, Eigen::Dynamic> records_;
   nn::Batch<float, D.obs> reanalysis_obs_;
   nn::Batch<float, D.action> reanalysis_mean_, reanalysis_std_;
   nn::Batch<float, 1> reanalysis_value_;
   state::Snapshot good_;  // the last good trainable state
-  // updates, total updates, reanalyses, skipped updates, restored weights
-  std::array<std::int64_t, 5> counters_{};
+  std::array<std::int64_t, static_cast<std::size_t>(Counter::count)> counters_{};
 };
 
 }  // namespace bmpc

@@ -6,8 +6,12 @@
 /// the planner's, the episode length is the agent's (and the trainer enforces it).
 
 #include <algorithm>
+#include <cstddef>
 #include <cstdint>
 #include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
 
 #include "bmpc/error.hpp"
 #include "bmpc/io/config_text.hpp"
@@ -107,6 +111,48 @@ struct AgentConfig {
   /// Equal when every setting is.
   friend bool operator==(const AgentConfig&, const AgentConfig&) = default;
 };
+
+namespace detail {
+// The address of every field of a configuration, in visit_fields order.
+struct FieldAddresses {
+  std::vector<const void*> at;
+  template <typename T>
+  void field(std::string_view, T& value, const char*) {
+    at.push_back(&value);
+  }
+};
+
+// Compares every field with the same field of another configuration (its FieldAddresses)
+// and keeps the first that differs, as the two `name = value` lines.
+struct FieldComparer {
+  const std::vector<const void*>& other;
+  std::size_t next = 0;
+  std::pair<std::string, std::string> differ{};
+  template <typename T>
+  void field(std::string_view name, T& value, const char*) {
+    T that = *static_cast<const T*>(other[next++]);  // the same field of the other: the same type
+    if (!differ.first.empty() || value == that) return;
+    io::detail::Writer mine, theirs;
+    mine.field(name, value, "");
+    theirs.field(name, that, "");
+    mine.text.pop_back();  // the newline
+    theirs.text.pop_back();
+    differ = {std::move(mine.text), std::move(theirs.text)};
+  }
+};
+
+// The first field, in visit_fields order, whose values differ between two configurations
+// of one type, as its two `name = value` lines (a's, then b's); two empty strings when
+// every field is equal. Both are walked by the configuration's own visitor.
+template <typename Config>
+std::pair<std::string, std::string> first_difference(Config a, Config b) {
+  FieldAddresses of_b;
+  b.visit_fields(of_b);
+  FieldComparer compare{of_b.at};
+  a.visit_fields(compare);
+  return std::move(compare.differ);
+}
+}  // namespace detail
 
 /// \brief Sets the run-time switches of recipe `r` (recipe_spec, docs/recipes.md §2) in
 /// `c`, and its label: the value target, each policy's objective and head, the planner's

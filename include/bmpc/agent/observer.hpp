@@ -5,8 +5,10 @@
 /// interface through which the progress line, metrics.csv, video recording and an
 /// application's own logging or early stopping see them.
 
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
+#include <span>
 
 #include "bmpc/agent/config.hpp"
 #include "bmpc/agent/trainer_config.hpp"
@@ -51,11 +53,24 @@ struct RunState {
   }
 };
 
-/// Mean and standard deviation of evaluation returns.
+/// Mean and standard deviation of evaluation returns (for a summary with the sample
+/// standard deviation and a confidence interval, see bmpc::summarize).
 struct EvalResult {
   double mean = 0;   ///< mean return
   double std = 0;    ///< population standard deviation of the returns
   int episodes = 0;  ///< episodes evaluated (0: no evaluation yet)
+
+  /// The mean and population standard deviation of `returns` (all 0 when empty).
+  static EvalResult of(std::span<const double> returns) {
+    EvalResult out;
+    out.episodes = static_cast<int>(returns.size());
+    if (returns.empty()) return out;
+    for (double x : returns) out.mean += x;
+    out.mean /= static_cast<double>(returns.size());
+    for (double x : returns) out.std += (x - out.mean) * (x - out.mean);
+    out.std = std::sqrt(out.std / static_cast<double>(returns.size()));
+    return out;
+  }
 };
 
 /// What every report carries: the run's position and the agent's counters.
