@@ -253,12 +253,7 @@ class Agent {
   /// `section` of `in` equal `expected`'s (the first differing field is named).
   static void require_same_model(const io::CheckpointReader& in, std::string_view section,
                                  const AgentConfig& expected) {
-    AgentConfig stored;
-    try {
-      io::config_from_text(in.section(section), stored, "section '" + std::string(section) + "'");
-    } catch (const ConfigError& e) {
-      in.fail(e.what());
-    }
+    const AgentConfig stored = io::read_config<AgentConfig>(in, section);
     if (stored.recipe != expected.recipe) {
       in.fail(std::string("it was trained with the recipe ") + names(stored.recipe)[static_cast<int>(stored.recipe)] +
               ", this agent runs " + names(expected.recipe)[static_cast<int>(expected.recipe)]);

@@ -112,13 +112,7 @@ inline RunState read_run_state(const io::CheckpointReader& in) {
 /// The settings a training checkpoint records ("config.trainer"); throws CheckpointError
 /// when they are missing or malformed.
 inline TrainerConfig read_trainer_config(const io::CheckpointReader& in) {
-  TrainerConfig config;
-  try {
-    io::config_from_text(in.section("config.trainer"), config, "section 'config.trainer'");
-  } catch (const ConfigError& e) {
-    in.fail(e.what());
-  }
-  return config;
+  return io::read_config<TrainerConfig>(in, "config.trainer");
 }
 
 /// Writes the agent's inference model and configuration as a small file for
@@ -139,13 +133,7 @@ void export_policy(const Agent<D>& agent, const std::filesystem::path& path) {
 /// The configuration a checkpoint or exported file records (section "config.agent");
 /// throws CheckpointError when it is missing or malformed.
 inline AgentConfig read_agent_config(const io::CheckpointReader& in) {
-  AgentConfig config;
-  try {
-    io::config_from_text(in.section("config.agent"), config, "section 'config.agent'");
-  } catch (const ConfigError& e) {
-    in.fail(e.what());
-  }
-  return config;
+  return io::read_config<AgentConfig>(in, "config.agent");
 }
 
 }  // namespace bmpc

@@ -29,11 +29,10 @@ struct ModelFile {
 template <Dims D>
 ModelFile<D> load_model(const io::CheckpointReader& in) {
   in.require_layout(D, sizeof(float));
-  DeployConfig config;
+  // The section is the agent's whole configuration: the learner's and the agent's own
+  // settings are not read here.
+  const auto config = io::read_config<DeployConfig>(in, "config.agent", io::UnknownKeys::skip);
   try {
-    // The section is the agent's whole configuration: the learner's and the agent's
-    // own settings are not read here.
-    io::config_from_text(in.section("config.agent"), config, "section 'config.agent'", io::UnknownKeys::skip);
     config.validate();
   } catch (const ConfigError& e) {
     in.fail(e.what());

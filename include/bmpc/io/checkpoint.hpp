@@ -21,6 +21,7 @@
 
 #include "bmpc/core/dims.hpp"
 #include "bmpc/core/error.hpp"
+#include "bmpc/io/config_text.hpp"
 #include "bmpc/io/file.hpp"
 #include "bmpc/io/state.hpp"
 
@@ -359,6 +360,19 @@ template <typename... C>
 void read_state(const CheckpointReader& in, C&... components) {
   SectionReader v{in};
   (components.visit_state(v), ...);
+}
+
+/// The configuration in text section `section` of `in`; throws CheckpointError (naming
+/// the file, the section and the key) when it is missing or malformed.
+template <typename Config>
+Config read_config(const CheckpointReader& in, std::string_view section, UnknownKeys unknown = UnknownKeys::reject) {
+  Config config;
+  try {
+    config_from_text(in.section(section), config, "section '" + std::string(section) + "'", unknown);
+  } catch (const ConfigError& e) {
+    in.fail(e.what());
+  }
+  return config;
 }
 
 }  // namespace io
