@@ -8,7 +8,6 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
-#include <cstring>
 #include <deque>
 #include <limits>
 #include <optional>
@@ -16,6 +15,7 @@
 #include <vector>
 
 #include "bmpc/core/error.hpp"
+#include "bmpc/core/state_entry.hpp"
 #include "bmpc/io/checkpoint.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/model/training_batch.hpp"
@@ -244,24 +244,24 @@ class ReplayBuffer {
   /// Termination flag at ring position `r` (NaN for a reset record).
   float terminated(Index r) const { return terminated_(0, r); }
 
-  /// Visits the storage for serialisation: f(name, data, count, rows), data const for a
-  /// const buffer.
-  template <typename F>
-  void for_each_block(F&& f) {
-    blocks_of(*this, f);
+  /// The records as state entries "buffer.<block>" (docs/design.md, "State"): any
+  /// value, as reset records and missing experts hold NaN; invalid_records() says what
+  /// they mean. Only the checkpoint visitors see them: the buffer is no trainable state,
+  /// and every process keeps its own.
+  template <typename V>
+  void visit_state(V&& v) {
+    visit_state_of(*this, v);
   }
-  /// Visits the storage, read only.
-  template <typename F>
-  void for_each_block(F&& f) const {
-    blocks_of(*this, f);
+  /// The records, read only.
+  template <typename V>
+  void visit_state(V&& v) const {
+    visit_state_of(*this, v);
   }
 
   /// Writes the buffer's checkpoint sections: "buffer.<block>" for the records and
   /// "buffer.state" for the ring's bookkeeping.
   void write_sections(io::CheckpointWriter& out) const {
-    for_each_block([&](const char* name, const float* data, Index n, int) {
-      out.add_values(std::string("buffer.") + name, data, static_cast<std::size_t>(n));
-    });
+    io::write_state(out, *this);
     std::vector<std::int64_t> book{capacity_, head_, used_, static_cast<std::int64_t>(next_id_)};
     for (const Span& e : episodes_) {
       book.push_back(e.start);
@@ -284,21 +284,12 @@ class ReplayBuffer {
     }
     std::vector<std::int64_t> book(book_size);
     in.read_values("buffer.state", book.data(), book_size);
-    // The stored capacity must match every record section before the ring is allocated
-    // (the reward section bounds it by the file's size).
+    // The stored capacity must match the reward section before the ring is allocated
+    // (which bounds it by the file's size); check_state then checks every record section.
     const std::int64_t stored_capacity = book[0];
     const std::size_t records = in.size_of("buffer.reward") / sizeof(float);
     if (stored_capacity < 2 || static_cast<std::size_t>(stored_capacity) != records) {
       in.fail("its replay buffer capacity is invalid");
-    }
-    const std::pair<const char*, std::size_t> rows[] = {{"obs", ObsDim},           {"action", ActionDim},
-                                                        {"expert_mean", ActionDim}, {"expert_std", ActionDim},
-                                                        {"reward", 1},             {"expert_value", 1},
-                                                        {"terminated", 1}};
-    for (const auto& [name, n] : rows) {
-      if (in.size_of(std::string("buffer.") + name) != records * n * sizeof(float)) {
-        in.fail(std::string("section 'buffer.") + name + "' does not hold the replay buffer's capacity");
-      }
     }
     State state;
     state.head = book[1];
@@ -311,10 +302,8 @@ class ReplayBuffer {
       in.fail(std::string("the replay buffer's episode table is inconsistent: ") + why);
     }
     ReplayBuffer stored(stored_capacity);
-    stored.for_each_block([&](const char* name, float* data, Index n, int) {
-      const auto bytes = in.section(std::string("buffer.") + name, static_cast<std::size_t>(n) * sizeof(float));
-      std::memcpy(data, bytes.data(), bytes.size());
-    });
+    io::check_state(in, stored);
+    io::read_state(in, stored);
     stored.set_state(state);
     if (const char* why = stored.invalid_records()) in.fail(std::string("its replay buffer is unusable: ") + why);
     if (stored.capacity() == capacity) return stored;
@@ -360,7 +349,7 @@ class ReplayBuffer {
     if (total != s.used) return "the record count differs from the episodes' lengths";
     return nullptr;
   }
-  /// Restores bookkeeping taken by state(); the records come via for_each_block.
+  /// Restores bookkeeping taken by state(); the records come via visit_state.
   /// Throws Error (and changes nothing) when invalid_state() rejects it.
   void set_state(const State& s) {
     if (const char* why = invalid_state(s, capacity_)) throw Error(std::string("ReplayBuffer::set_state: ") + why);
@@ -397,15 +386,15 @@ class ReplayBuffer {
   }
 
  private:
-  template <typename Self, typename F>
-  static void blocks_of(Self& self, F& f) {
-    f("obs", self.obs_.data(), self.obs_.size(), ObsDim);
-    f("action", self.action_.data(), self.action_.size(), ActionDim);
-    f("expert_mean", self.mean_.data(), self.mean_.size(), ActionDim);
-    f("expert_std", self.std_.data(), self.std_.size(), ActionDim);
-    f("reward", self.reward_.data(), self.reward_.size(), 1);
-    f("expert_value", self.value_.data(), self.value_.size(), 1);
-    f("terminated", self.terminated_.data(), self.terminated_.size(), 1);
+  template <typename Self, typename V>
+  static void visit_state_of(Self& s, V& v) {
+    v.tensor("buffer.obs", state::span(s.obs_), Check::any, Kind::bookkeeping);
+    v.tensor("buffer.action", state::span(s.action_), Check::any, Kind::bookkeeping);
+    v.tensor("buffer.expert_mean", state::span(s.mean_), Check::any, Kind::bookkeeping);
+    v.tensor("buffer.expert_std", state::span(s.std_), Check::any, Kind::bookkeeping);
+    v.tensor("buffer.reward", state::span(s.reward_), Check::any, Kind::bookkeeping);
+    v.tensor("buffer.expert_value", state::span(s.value_), Check::any, Kind::bookkeeping);
+    v.tensor("buffer.terminated", state::span(s.terminated_), Check::any, Kind::bookkeeping);
   }
 
   Index capacity_;

@@ -25,6 +25,7 @@ enum class Check {
   positive,      ///< finite and > 0 (running scales)
   count,         ///< an integer in [0, 2^53] (steps, counters)
   flag,          ///< 0 or 1
+  any,           ///< any value, NaN included; its owner checks what the values mean (replay records)
 };
 
 /// What an entry is to the rest of the library.

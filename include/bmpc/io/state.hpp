@@ -32,6 +32,7 @@ bool satisfies(std::span<const T> values, Check check, const char** why = nullpt
   };
   for (const T x : values) {
     if constexpr (std::is_floating_point_v<T>) {
+      if (check == Check::any) continue;
       if (!std::isfinite(x)) return fail("a value is not finite");
       if (check == Check::non_negative && x < 0) return fail("a value is negative");
       if (check == Check::positive && !(x > 0)) return fail("a value is not positive");
