@@ -28,7 +28,6 @@ int main(int argc, char** argv) {
     run.eval_episodes = 1;
     run.checkpoint_every = 100;
     run.output_dir = out / "run";
-    run.progress = nullptr;
     bmpc::Trainer trainer(agent, env, env, run);
     trainer.run();
     fs::copy_file(trainer.checkpoint_path(), out / "checkpoint" / "with_buffer.bin", fs::copy_options::overwrite_existing);

@@ -108,6 +108,8 @@ int main(int argc, char** argv) try {
   run.eval_episodes = light ? 1 : 5;
   run.output_dir = out;
   bmpc::Trainer trainer(agent, train_env, eval_env, run);
+  bmpc::ProgressLine progress(stdout);
+  trainer.add_observer(progress);
   trainer.run();
 
   // Step 6: deploy. The network policy alone, loaded from the exported file the trainer

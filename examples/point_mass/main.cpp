@@ -39,9 +39,9 @@ int train(const Options& o) {
   run.eval_episodes = 5;
   run.output_dir = out;
   run.env_seed = static_cast<std::uint64_t>(seed) * 100000;
-  run.progress_is_terminal = isatty(fileno(stdout)) != 0;
-  run.progress_interval = 5.0;
   bmpc::Trainer trainer(agent, train_env, eval_env, run);
+  bmpc::ProgressLine progress(stdout, isatty(fileno(stdout)) != 0, 5.0);
+  trainer.add_observer(progress);
   if (!resume.empty()) trainer.resume(resume);
 
   std::printf("BMPC on point-mass (obs 4, action 2, 50-step episodes, return in [0, 50]) for %ld steps\n", steps);

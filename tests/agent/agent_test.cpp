@@ -214,7 +214,6 @@ TEST_CASE("a stopped and resumed run continues exactly as an uninterrupted one",
   run.total_steps = 400;
   run.eval_every = 150;
   run.eval_episodes = 1;
-  run.progress = nullptr;
 
   // Uninterrupted.
   TestAgent whole(config, run.total_steps);
@@ -287,7 +286,6 @@ TEST_CASE("a non-finite observation or reward from the environment names the ste
   TrainerConfig run;
   run.total_steps = 500;
   run.eval_episodes = 0;
-  run.progress = nullptr;
   run.max_dropped_in_a_row = 1;
   Trainer trainer(agent, env, env, run);
   try {

@@ -31,7 +31,6 @@ TEST_CASE("BMPC learns to reach the target", "[agent][learning][full]") {
   run.total_steps = 1200;
   run.eval_every = 100000;  // at step 0 and at the end
   run.eval_episodes = 10;
-  run.progress = nullptr;
   Trainer trainer(agent, train_env, eval_env, run);
   trainer.run();
   const double mpc = trainer.last_eval(ActingPolicy::planner).mean;

@@ -73,7 +73,6 @@ TEST_CASE("a termination without the episodic option is refused with a sentence 
   TrainerConfig run;
   run.total_steps = 300;
   run.eval_episodes = 0;
-  run.progress = nullptr;
   Trainer trainer(agent, env, env, run);
   CHECK_THROWS_WITH(trainer.run(), Contains("ended an episode in a terminal state at step 5") &&
                                        Contains("set ModelConfig::episodic"));
@@ -94,7 +93,6 @@ TEST_CASE("the termination flag is stored, sampled and learned from", "[episodic
     run.total_steps = 3000;
     run.eval_every = 100000;
     run.eval_episodes = 1;
-    run.progress = nullptr;
     Trainer trainer(agent, env, env, run);
     trainer.run();
     // Episodes of 6 steps, each ending with a flag on its last record only (every seed).

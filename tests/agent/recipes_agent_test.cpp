@@ -178,7 +178,6 @@ TEST_CASE("TD-MPC2's training loop: pretraining moves the policy and its scale, 
   PointMass env;
   TrainerConfig run;
   run.eval_episodes = 0;
-  run.progress = nullptr;
   run.total_steps = 300;
   Trainer(tdmpc2, env, env, run).run();
   run.total_steps = 150;

@@ -1,9 +1,12 @@
 // The training loop's own duties: the episode length is a time limit, the run's
 // configuration is written into its folder, the trainer takes its types from its
-// arguments, the progress rate is the recent one and metrics keep their digits.
+// arguments, the progress line is an observer whose rate is the recent one, and metrics
+// keep their digits.
 
 #include <catch2/catch.hpp>
 
+#include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -36,7 +39,6 @@ TEST_CASE("the trainer ends episodes at the agent's episode length", "[trainer]"
   run.total_steps = 400;
   run.eval_every = 200;
   run.eval_episodes = 1;
-  run.progress = nullptr;
   Trainer trainer(agent, env, env, run);  // the types come from the arguments
   static_assert(std::is_same_v<decltype(trainer), Trainer<Endless, test::kLightDims>>);
   trainer.run();
@@ -57,7 +59,6 @@ TEST_CASE("a run writes its effective configuration into its folder", "[trainer]
   run.total_steps = 100;
   run.eval_episodes = 0;
   run.output_dir = dir;
-  run.progress = nullptr;
   Trainer trainer(agent, env, env, run);
   trainer.run();
   REQUIRE(fs::exists(trainer.config_path()));
@@ -87,6 +88,34 @@ TEST_CASE("the progress rate is the recent one, not the average since the start"
   CHECK(rate.rate() > 1.0);
 }
 
+TEST_CASE("a progress line is an observer: quiet without one, the run's position with one", "[trainer]") {
+  // The light agent's seed phase is shorter than the run, so the line shows an ETA at the end.
+  Agent<test::kLightDims> agent(test::light_config(), 300);
+  PointMass env;
+  TrainerConfig run;
+  run.total_steps = 300;
+  run.eval_every = 300;
+  run.eval_episodes = 1;
+  Trainer trainer(agent, env, env, run);
+  std::FILE* out = std::tmpfile();
+  REQUIRE(out != nullptr);
+  ProgressLine progress(out, false, 1e9);  // not a terminal: the first step and the end
+  trainer.add_observer(progress);
+  trainer.run();
+  std::rewind(out);
+  std::string text;
+  for (int c; (c = std::fgetc(out)) != EOF;) text.push_back(static_cast<char>(c));
+  std::fclose(out);
+  INFO(text);
+  CHECK(text.rfind("step 1/300 (0.3%) | ", 0) == 0);  // printed from the first step
+  CHECK(text.find("ETA ?") != std::string::npos);    // in the seed phase: no ETA
+  const std::string last = text.substr(text.rfind("step "));
+  CHECK(last.rfind("step 300/300 (100.0%) | ", 0) == 0);
+  CHECK(last.find("episode 6 | train return ") != std::string::npos);
+  CHECK(last.find(" | eval mpc ") != std::string::npos);
+  CHECK(std::count(text.begin(), text.end(), '\n') == 2);
+}
+
 TEST_CASE("metrics values are written with shortest round-trip precision", "[trainer]") {
   CHECK(io::shortest_number(3e-7) == "3e-07");
   CHECK(io::shortest_number(0.1f) == "0.1");
@@ -101,7 +130,6 @@ TEST_CASE("metrics values are written with shortest round-trip precision", "[tra
   run.total_steps = 200;
   run.eval_episodes = 0;
   run.output_dir = dir;
-  run.progress = nullptr;
   Trainer trainer(agent, env, env, run);
   trainer.run();
   std::ifstream in(trainer.metrics_path());
@@ -180,7 +208,6 @@ TEST_CASE("observers see every step, update, episode, evaluation and checkpoint,
   run.eval_episodes = 2;
   run.checkpoint_every = 100;
   run.output_dir = dir;
-  run.progress = nullptr;
   Trainer trainer(agent, env, env, run);
   Recorder seen;
   trainer.add_observer(seen);

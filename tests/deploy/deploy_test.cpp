@@ -41,7 +41,6 @@ struct Trained {
     run.total_steps = 300;
     run.eval_episodes = 0;
     run.output_dir = dir;
-    run.progress = nullptr;
     run.task = "point-mass";
     Trainer trainer(agent, env, env, run);
     trainer.run();

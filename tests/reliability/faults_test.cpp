@@ -430,8 +430,9 @@ TEST_CASE("a stop request ends the run at the episode end with a checkpoint, and
     train_env.stop = &stop;
     train_env.steps_left = 130;  // inside the third episode (50 steps each), between checkpoints
     TrainerConfig run = quiet_run(200, dir / "stopped");
-    run.stop_requested = &stop;
     Trainer trainer(agent, train_env, eval_env, run);
+    StopFlag stop_flag(stop);
+    trainer.add_observer(stop_flag);
     trainer.run();
     CHECK(trainer.state().step == 150);
     CHECK(load_training_checkpoint(agent, trainer.checkpoint_path()).step == 150);
@@ -441,8 +442,9 @@ TEST_CASE("a stop request ends the run at the episode end with a checkpoint, and
     Agent<kDims> agent(light_config(), 200);
     PointMass train_env, eval_env;
     TrainerConfig run = quiet_run(200, dir / "stopped");
-    run.stop_requested = &stop;
     Trainer trainer(agent, train_env, eval_env, run);
+    StopFlag stop_flag(stop);
+    trainer.add_observer(stop_flag);
     trainer.resume(trainer.checkpoint_path());
     trainer.run();
     CHECK(trainer.state().step == 200);
@@ -461,8 +463,9 @@ TEST_CASE("a stop request ends the run at the episode end with a checkpoint, and
     eval_env.stop = &stop;
     eval_env.steps_left = 10;
     TrainerConfig run = quiet_run(200, dir / "stopped_in_eval");
-    run.stop_requested = &stop;
     Trainer trainer(agent, train_env, eval_env, run);
+    StopFlag stop_flag(stop);
+    trainer.add_observer(stop_flag);
     trainer.run();
     CHECK(trainer.state().step == 0);
     CHECK(trainer.state().evaluations == 1);

@@ -24,7 +24,6 @@ inline bmpc::TrainerConfig quiet_run(long steps, const std::filesystem::path& ou
   run.eval_episodes = 2;
   run.checkpoint_every = 100;
   run.output_dir = out;
-  run.progress = nullptr;
   run.timing_columns = false;
   return run;
 }

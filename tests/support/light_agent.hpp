@@ -50,7 +50,6 @@ PolicyReturns short_point_mass_run(AgentConfig config) {
   run.total_steps = 1000;
   run.eval_every = 100000;
   run.eval_episodes = 5;
-  run.progress = nullptr;
   Trainer trainer(agent, train_env, eval_env, run);
   trainer.run();
   return {trainer.last_eval(ActingPolicy::planner).mean, trainer.last_eval(ActingPolicy::network).mean};

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <stdexcept>
 #include <vector>
+#include <unistd.h>
 
 #ifdef BMPC_HAVE_RENDER
 #include "render/render.hpp"
@@ -138,7 +139,8 @@ void VideoObserver::on_eval_step(const bmpc::RunInfo& run, const bmpc::EvalStep&
   recorder_.frame(physics_, s.step);
   if (s.last) {
     const std::string written = recorder_.end();
-    if (run.config.progress != nullptr) std::fprintf(run.config.progress, "%svideo: %s", run.config.progress_is_terminal ? "\n" : "", written.c_str());
+    // Printed where the progress line is (stdout), below it on a terminal.
+    std::printf("%svideo: %s", isatty(fileno(stdout)) != 0 ? "\n" : "", written.c_str());
   }
 }
 

@@ -50,15 +50,15 @@ int train(const TrainOptions& o) {
   run.env_seed += 1'000'000ull * static_cast<std::uint64_t>(rank);
   run.export_policy = run.export_policy && rank == 0;
   run.stop_at = o.stop_at;
-  run.stop_requested = &stop_requested;
-  run.progress = rank == 0 ? stdout : nullptr;
-  run.progress_is_terminal = isatty(fileno(stdout)) != 0;
-  run.progress_interval = 15.0;
   run.timing_columns = !o.no_timing;
   bmpc::Trainer trainer(*agent, train_env, eval_env, run, *group);
   if (!o.resume.empty()) {
     trainer.resume(rank == 0 ? o.resume : o.resume.parent_path() / rank_folder / o.resume.filename());
   }
+  bmpc::ProgressLine progress(stdout, isatty(fileno(stdout)) != 0, 15.0);
+  if (rank == 0) trainer.add_observer(progress);
+  bmpc::StopFlag stop(stop_requested);
+  trainer.add_observer(stop);
   std::unique_ptr<VideoObserver> video;
   if (o.video.every > 0 && rank == 0) {
     video = std::make_unique<VideoObserver>(o.video, eval_env.inner().task().physics(),

@@ -2,9 +2,10 @@
 /// \file
 /// \brief What the training loop reports as it runs (docs/configuration.md,
 /// "Observers"): the run's position, the summary of an episode and of an evaluation, and
-/// the observer interface through which the progress line, metrics.csv, video recording
-/// and an application's own logging or early stopping see them.
+/// the observer interface through which the progress line, metrics.csv, video recording,
+/// a stop flag and an application's own logging or early stopping see them.
 
+#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
@@ -79,6 +80,7 @@ struct RunInfo {
   const TrainerConfig& config;   ///< the run's settings
   double wall_seconds = 0;       ///< since this process started the run
   std::int64_t start_step = 0;   ///< the step this process started the run at
+  long seed_steps = 0;           ///< the agent's seed phase (random actions) in steps
   long skipped_updates = 0;      ///< updates skipped for a non-finite loss or gradient
   long restored_weights = 0;     ///< times the last good weights were restored
   float value_scale = 1;         ///< the policy loss's running scale
@@ -172,6 +174,19 @@ class TrainerObserver {
   /// Polled at every episode end: true stops the run there, with a checkpoint (as
   /// TrainerConfig::stop_at does), e.g. for early stopping.
   virtual bool should_stop(const RunInfo&) { return false; }
+};
+
+/// \brief Stops the run at the first episode end after `flag` reads true, with a
+/// checkpoint. Setting an std::atomic<bool> is async-signal-safe, so a SIGINT or
+/// SIGTERM handler can end a run this way without losing its progress.
+class StopFlag : public TrainerObserver {
+ public:
+  /// Polls `flag` (not owned; it must outlive the run).
+  explicit StopFlag(const std::atomic<bool>& flag) noexcept : flag_(flag) {}
+  bool should_stop(const RunInfo&) override { return flag_.load(); }
+
+ private:
+  const std::atomic<bool>& flag_;
 };
 
 }  // namespace bmpc

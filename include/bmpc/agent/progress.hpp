@@ -46,10 +46,10 @@ class RecentRate {
 /// when the run ends.
 class ProgressLine : public TrainerObserver {
  public:
-  /// Prints to `out` (not owned); `terminal`: rewrite one line. No ETA during the
-  /// `seed_steps` of the seed phase (its random steps are fast).
-  ProgressLine(std::FILE* out, bool terminal, double interval, long seed_steps)
-      : out_(out), terminal_(terminal), interval_(terminal ? 0.5 : interval), seed_steps_(seed_steps) {}
+  /// Prints to `out` (not owned, e.g. stdout); `terminal`: rewrite one line (e.g.
+  /// `isatty(fileno(stdout))`); otherwise a line every `interval` seconds.
+  explicit ProgressLine(std::FILE* out, bool terminal = false, double interval = 10.0)
+      : out_(out), terminal_(terminal), interval_(terminal ? 0.5 : interval) {}
 
   void on_step(const RunInfo& run) override { print(run, false); }
   void on_episode_end(const RunInfo&, const EpisodeReport& e) override {
@@ -89,7 +89,7 @@ class ProgressLine : public TrainerObserver {
     // The recent rate; in the seed phase (random actions, fast) the ETA is unknown.
     const double r = recent_.rate();
     const long total = run.config.total_steps;
-    const double eta = r > 0 && step > seed_steps_ ? static_cast<double>(total - step) / r : -1.0;
+    const double eta = r > 0 && step > run.seed_steps ? static_cast<double>(total - step) / r : -1.0;
     char line[256];
     int n = std::snprintf(line, sizeof(line), "step %ld/%ld (%.1f%%) | %.1f steps/s | ETA %s | episode %ld", step,
                           total, 100.0 * static_cast<double>(step) / static_cast<double>(total), r,
@@ -109,7 +109,6 @@ class ProgressLine : public TrainerObserver {
   std::FILE* out_;
   bool terminal_;
   double interval_;
-  long seed_steps_;
   double last_print_ = -1e9;
   RecentRate recent_;
   double last_return_ = 0, eval_mpc_ = 0, eval_policy_ = 0;

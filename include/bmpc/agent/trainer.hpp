@@ -3,15 +3,14 @@
 /// \brief The online training loop (docs/algorithm.md §6), generic over the environment:
 /// seed phase, pretraining, one update per step, the episode length as a time limit,
 /// periodic evaluation of the MPC and the network policy, checkpoints (with an exported
-/// policy beside each) and resume; metrics.csv, the progress line and an application's
-/// own observers see the run through TrainerObserver.
+/// policy beside each) and resume; metrics.csv and the added observers (the progress
+/// line, a stop flag, an application's own) see the run through TrainerObserver.
 
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <limits>
-#include <optional>
 #include <span>
 #include <string>
 #include <utility>
@@ -78,14 +77,14 @@ class Trainer {
   std::filesystem::path config_path() const { return config_.output_dir / "config.toml"; }
 
   /// The run's effective configuration as TOML: the agent's under [agent], the
-  /// trainer's under [trainer] (the output folder and display settings excluded).
+  /// trainer's under [trainer] (the settings of one process excluded).
   std::string config_text() const {
     return "# The effective configuration of this run.\n[agent]\n" + io::config_to_text(agent_.config()) +
            "\n[trainer]\n" + io::config_to_text(config_);
   }
 
-  /// Adds an observer (not owned; it must outlive the run). Observers see every report
-  /// after metrics.csv and the progress line, in the order they were added.
+  /// Adds an observer (not owned; it must outlive the run), e.g. a ProgressLine or a
+  /// StopFlag. Observers see every report after metrics.csv, in the order they were added.
   void add_observer(TrainerObserver& observer) { observers_.push_back(&observer); }
 
   /// Continues from a checkpoint written by an earlier run: the agent's sections and
@@ -131,10 +130,6 @@ class Trainer {
       make_output_dir();
       io::write_file_atomically(config_path(), "Trainer", config_text());
       metrics_.open(metrics_path(), state_, config_.timing_columns);
-    }
-    if (config_.progress != nullptr && !progress_) {
-      progress_.emplace(config_.progress, config_.progress_is_terminal, config_.progress_interval,
-                        agent_.config().seed_steps);
     }
     notify([&](TrainerObserver& o) { o.on_run_begin(info()); });
     const long seed_steps = agent_.config().seed_steps;
@@ -196,11 +191,10 @@ class Trainer {
 
   using Clock = std::chrono::steady_clock;
 
-  // Whether the run stops at this episode end (stop_at reached, a stop requested, or an
-  // observer asks), as the processes agree.
+  // Whether the run stops at this episode end (stop_at reached or an observer asks, as a
+  // StopFlag does), as the processes agree.
   bool stopping() {
-    bool stop = (config_.stop_at >= 0 && state_.step >= config_.stop_at) ||
-                (config_.stop_requested != nullptr && config_.stop_requested->load());
+    bool stop = config_.stop_at >= 0 && state_.step >= config_.stop_at;
     const RunInfo now = info();
     for (TrainerObserver* o : observers_) stop = o->should_stop(now) || stop;
     return group_.agree_stop(stop);
@@ -212,16 +206,16 @@ class Trainer {
             .config = config_,
             .wall_seconds = std::chrono::duration<double>(Clock::now() - start_).count(),
             .start_step = start_step_,
+            .seed_steps = agent_.config().seed_steps,
             .skipped_updates = agent_.skipped_updates(),
             .restored_weights = agent_.restored_weights(),
             .value_scale = agent_.learner().scale().value()};
   }
 
-  // Calls `f` on metrics.csv, the progress line and the added observers, in that order.
+  // Calls `f` on metrics.csv and the added observers, in that order.
   template <typename F>
   void notify(F&& f) {
     if (metrics_.is_open()) f(static_cast<TrainerObserver&>(metrics_));
-    if (progress_) f(static_cast<TrainerObserver&>(*progress_));
     for (TrainerObserver* o : observers_) f(*o);
   }
 
@@ -334,7 +328,6 @@ class Trainer {
   std::vector<double> train_returns_;
   EvalResult last_mpc_eval_, last_policy_eval_;
   MetricsCsv metrics_;
-  std::optional<ProgressLine> progress_;
   std::vector<TrainerObserver*> observers_;
   Clock::time_point start_ = Clock::now();
   std::int64_t start_step_ = 0;

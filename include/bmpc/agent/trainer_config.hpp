@@ -3,9 +3,7 @@
 /// \brief The training loop's settings (TrainerConfig), apart from the loop itself so
 /// that programs can build and check a run's configuration without the agent.
 
-#include <atomic>
 #include <cstdint>
-#include <cstdio>
 #include <filesystem>
 #include <string>
 
@@ -13,7 +11,9 @@
 
 namespace bmpc {
 
-/// \brief Settings of the training loop: run length, evaluation, checkpoints, progress.
+/// \brief Settings of the training loop: run length, evaluation, checkpoints. What
+/// belongs to one process (the progress line's stream, a stop flag) is an observer
+/// added to the Trainer (ProgressLine, StopFlag), not a setting.
 struct TrainerConfig {
   long total_steps = 100'000;    ///< environment (agent) steps
   long eval_every = 50'000;      ///< steps between evaluations (also at step 0)
@@ -26,14 +26,7 @@ struct TrainerConfig {
   bool checkpoint_buffer = true; ///< include the replay buffer (needed to resume)
   bool export_policy = true;     ///< write policy.bin (export_policy) beside every checkpoint
   long stop_at = -1;             ///< stop at the first episode end at or after this step
-  /// Polled at every episode end: once it reads true the run stops there, with a
-  /// checkpoint, as with stop_at. Setting it is async-signal-safe, so a SIGINT or
-  /// SIGTERM handler can end a run without losing its progress. Not owned.
-  const std::atomic<bool>* stop_requested = nullptr;
   std::uint64_t env_seed = 0;    ///< training episode e resets with env_seed + e
-  std::FILE* progress = stdout;  ///< nullptr: quiet
-  bool progress_is_terminal = false;  ///< rewrite one line (carriage return) instead of printing lines
-  double progress_interval = 10.0;    ///< seconds between lines when not a terminal
   /// Write plan_ms, steps_per_s and wall_s to metrics.csv. Without them two runs with
   /// the same seeds and thread count write identical files.
   bool timing_columns = true;
@@ -42,7 +35,7 @@ struct TrainerConfig {
   int max_dropped_in_a_row = 3;
 
   /// Calls v.field(name, member, help) for the settings a checkpoint records (not the
-  /// output folder and the progress display, which belong to one process).
+  /// output folder, stop_at and timing_columns, which belong to one process).
   template <typename V>
   void visit_fields(V&& v) {
     v.field("task", task, "the task's name");
