@@ -218,7 +218,7 @@ target_link_libraries(planning_tests PRIVATE Threads::Threads)
 
 bmpc_add_test(env_tests unit env/environment_test.cpp buffer/replay_buffer_test.cpp)
 bmpc_add_test(agent_tests unit agent/agent_test.cpp agent/trainer_test.cpp io/config_text_test.cpp
-  agent/recipes_agent_test.cpp agent/episodic_test.cpp)
+  agent/recipes_agent_test.cpp agent/episodic_test.cpp agent/online_test.cpp)
 bmpc_add_test(deploy_tests unit deploy/deploy_test.cpp)
 target_link_libraries(deploy_tests PRIVATE Threads::Threads)
 # Cross-compiled (scripts/test.sh's aarch64 stage): the files that the host's own
@@ -233,6 +233,24 @@ if(CMAKE_CROSSCOMPILING AND BMPC_HOST_DEPLOY_TESTS)
     LABELS unit PASS_REGULAR_EXPRESSION "largest difference from the host's numbers: .*All tests passed")
 endif()
 target_link_libraries(agent_tests PRIVATE Threads::Threads)
+# The online hand-over (the queue, the weight exchange, the actor and learner threads)
+# under ThreadSanitizer: the [threads] cases of online_test.cpp, in a build of their own
+# flags (it cannot share AddressSanitizer's build).
+include(CheckCXXSourceCompiles)
+set(CMAKE_REQUIRED_FLAGS -fsanitize=thread)
+set(CMAKE_REQUIRED_LINK_OPTIONS -fsanitize=thread)
+check_cxx_source_compiles("int main() { return 0; }" BMPC_HAVE_TSAN)
+unset(CMAKE_REQUIRED_FLAGS)
+unset(CMAKE_REQUIRED_LINK_OPTIONS)
+if(BMPC_HAVE_TSAN AND NOT BMPC_SANITIZE AND NOT CMAKE_CROSSCOMPILING)
+  add_executable(online_tsan_tests agent/online_test.cpp $<TARGET_OBJECTS:bmpc_test_main>)
+  target_link_libraries(online_tsan_tests PRIVATE bmpc_test_options Threads::Threads)
+  target_compile_definitions(online_tsan_tests PRIVATE BMPC_TEST_UNDER_SANITIZERS=1)
+  target_compile_options(online_tsan_tests PRIVATE -fsanitize=thread -O1 -g)
+  target_link_options(online_tsan_tests PRIVATE -fsanitize=thread)
+  catch_discover_tests(online_tsan_tests TEST_PREFIX "online_tsan_tests: " TEST_SPEC "[threads]"
+    PROPERTIES LABELS unit ENVIRONMENT "TSAN_OPTIONS=halt_on_error=1")
+endif()
 # Learning runs only: none of them runs in the sanitizer build.
 if(NOT BMPC_SANITIZE)
   bmpc_add_test(end_to_end_tests unit agent/end_to_end_test.cpp)

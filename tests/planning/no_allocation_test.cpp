@@ -8,6 +8,7 @@
 
 #include <atomic>
 #include <cstdlib>
+#include <limits>
 #include <new>
 
 #include "bmpc/agent.hpp"
@@ -208,4 +209,40 @@ TEST_CASE("the agent's act allocates nothing after its first plan", "[agent][all
   });
   CHECK(c.news == 0);
   CHECK(c.mallocs == 0);
+}
+
+TEST_CASE("the online actor's act and observe allocate nothing, also while the learner publishes", "[agent][alloc]") {
+  AgentConfig config;
+  config.episode_length = 50;
+  config.planner.num_samples = 64;  // light plans: what allocates does not depend on their size
+  config.planner.num_elites = 8;
+  config.planner.num_pi_trajs = 4;
+  config.planner.iterations = 2;
+  Agent<kDims> agent(config, 1000);
+  online::TransitionQueue<kDims> queue(8);  // fills: a refused record allocates nothing either
+  online::WeightExchange<Agent<kDims>::Model> weights(agent.model());
+  ThreadPool pool(2);
+  Actor<kDims> actor(agent, weights, queue, pool);
+  Agent<kDims>::Obs obs = Agent<kDims>::Obs::Random();
+  actor.begin_episode(obs, 0);
+  actor.act(obs, {.first_step = true});  // the first plan sizes the planner's scratch
+  weights.publish(agent.model(), 1);
+  Agent<kDims>::Obs bad = obs;
+  bad(0) = std::numeric_limits<float>::quiet_NaN();
+  const Counts c = measure([&] {
+    for (int t = 0; t < 20; ++t) {
+      if (t % 5 == 0) weights.publish(agent.model(), t + 2);  // a new snapshot, taken before a plan
+      actor.act(obs, {.budget = std::chrono::milliseconds(2)});
+      actor.observe(obs, 0.5f, false, t == 19);
+    }
+    actor.act(bad);  // held, not thrown
+    actor.act(obs, {.policy = ActingPolicy::network});
+    actor.act(obs, {.policy = ActingPolicy::random});
+    actor.drop_episode();
+  });
+  CHECK(c.news == 0);
+  CHECK(c.mallocs == 0);
+  CHECK(queue.dropped() > 0);
+  CHECK(actor.held_actions() == 1);
+  CHECK(actor.snapshots() == 4);  // version 1 and 2 came before one act: the newest is taken
 }

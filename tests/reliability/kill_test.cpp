@@ -21,11 +21,16 @@ namespace {
 constexpr long kSteps = 2000;
 constexpr const char* kThreads = "2";
 
-pid_t start_training(const fs::path& dir) {
+// `online`: the run's actor and learner on threads of their own (Trainer::run_online).
+pid_t start_training(const fs::path& dir, bool online = false) {
   const std::string steps = std::to_string(kSteps);
   const pid_t pid = ::fork();
   if (pid == 0) {
-    ::execl(BMPC_TRAINING_PROCESS, BMPC_TRAINING_PROCESS, dir.c_str(), steps.c_str(), kThreads, nullptr);
+    if (online) {
+      ::execl(BMPC_TRAINING_PROCESS, BMPC_TRAINING_PROCESS, dir.c_str(), steps.c_str(), "1", "online", nullptr);
+    } else {
+      ::execl(BMPC_TRAINING_PROCESS, BMPC_TRAINING_PROCESS, dir.c_str(), steps.c_str(), kThreads, nullptr);
+    }
     ::_exit(127);
   }
   return pid;
@@ -135,4 +140,45 @@ TEST_CASE("SIGKILL at random moments and inside saves never loses the checkpoint
   const bool same_checkpoint = read_text(run / "checkpoint.bin") == read_text(reference / "checkpoint.bin");
   CHECK(same_checkpoint);
   fs::remove_all(dir);
+}
+
+TEST_CASE("SIGKILL of an online run, inside the learner's saves too, leaves a checkpoint that resumes", "[reliability][kill]") {
+  // The learner thread writes the checkpoints while the actor acts; after every kill the
+  // latest (or the previous) one loads, never goes back, and the resumed run finishes.
+  const fs::path run = temp_dir("kill_online") / "run";
+  fs::create_directories(run);
+  std::mt19937 random(20261222);
+  int kills = 0, inside_saves = 0;
+  std::int64_t last_step = 0;
+  SaveWatch watch(run);
+  for (int attempt = 0; attempt < 12; ++attempt) {
+    watch.saves_started(0);
+    const pid_t pid = start_training(run, true);
+    int code = 0;
+    bool finished = false;
+    const int n = std::uniform_int_distribution<int>(1, 3)(random);
+    for (int seen = 0; seen < n && !(finished = ended(pid, code));) seen += watch.saves_started(5);
+    if (!finished) {
+      ::usleep(static_cast<useconds_t>(std::uniform_int_distribution<int>(0, 3000)(random)));
+      ::kill(pid, SIGKILL);
+      code = wait_for(pid);
+    }
+    if (code == 0) break;  // it finished before the kill
+    REQUIRE(code == -SIGKILL);
+    ++kills;
+    if (fs::exists(run / "checkpoint.bin.tmp")) ++inside_saves;
+    if (fs::exists(run / "checkpoint.bin")) {
+      Agent<kDims> agent(light_config(), kSteps);
+      const RunState at = load_training_checkpoint(agent, run / "checkpoint.bin");
+      CHECK(at.step >= last_step);
+      last_step = at.step;
+    }
+  }
+  REQUIRE(wait_for(start_training(run, true)) == 0);
+  Agent<kDims> agent(light_config(), kSteps);
+  CHECK(load_training_checkpoint(agent, run / "checkpoint.bin").step >= kSteps);
+  WARN("online: kills " << kills << " (inside a save: " << inside_saves << "), last checkpoint before the end at step "
+                        << last_step);
+  CHECK(kills >= 6);
+  fs::remove_all(run.parent_path());
 }

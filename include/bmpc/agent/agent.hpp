@@ -47,6 +47,59 @@ struct ActOptions {
   std::chrono::nanoseconds budget{0};           ///< planner time budget (PlanOptions::budget); 0: none
 };
 
+/// \brief Chooses an action for one observation with a model, a planner over it and a
+/// generator: the planner's plan, the network policy's action or a uniform random one
+/// (ActOptions), into a Plan whose mean, std and value are NaN unless the planner chose.
+/// The Agent acts through one, and so does the online Actor (bmpc/agent/actor.hpp) on
+/// its weight snapshot. Its scratch is allocated once; choose() allocates nothing.
+template <Dims D>
+class Chooser {
+ public:
+  using Model = bmpc::Model<D, float>;  ///< the inference model
+  using Planner = Mppi<Model>;          ///< the planner over it
+  using Decision = typename Planner::Plan;  ///< what was chosen
+
+  /// Scratch for `model`'s network-policy calls.
+  explicit Chooser(const Model& model) : ws_(model.make_workspace(1)) {}
+
+  /// Chooses for `obs` (finite) into `out`.
+  void choose(const Model& model, Planner& planner, Rng& rng, const Observation<D.obs>& obs,
+              const ActOptions& options, Decision& out) noexcept {
+    constexpr float nan = std::numeric_limits<float>::quiet_NaN();
+    out.mean.setConstant(nan);
+    out.std.setConstant(nan);
+    out.value = nan;
+    out.iterations = 0;
+    switch (options.policy) {
+      case ActingPolicy::planner: {
+        out = planner.plan(model, obs,
+                           PlanOptions{.first_step = options.first_step, .noise = options.noise, .budget = options.budget});
+        break;
+      }
+      case ActingPolicy::network: {
+        model.encode(obs, z_, ws_);
+        if (options.noise == Noise::none) {
+          model.policy_mean(z_, a_, ws_);
+        } else {
+          rng.fill_normal(eps_.data(), D.action);
+          model.policy(z_, eps_, PolicyQuery{}, a_, ws_);
+        }
+        out.action = a_;
+        break;
+      }
+      case ActingPolicy::random:
+        for (int i = 0; i < D.action; ++i) out.action(i) = static_cast<float>(2.0 * rng.uniform() - 1.0);
+        break;
+    }
+  }
+
+ private:
+  typename Model::Workspace ws_;
+  nn::Batch<float, D.latent> z_ = nn::Batch<float, D.latent>(D.latent, 1);
+  nn::Batch<float, D.action> a_ = nn::Batch<float, D.action>(D.action, 1);
+  nn::Batch<float, D.action> eps_ = nn::Batch<float, D.action>(D.action, 1);
+};
+
 /// \brief A BMPC agent with sizes `D`.
 /// \tparam D the sizes, e.g. Preset1M<24, 6>
 template <Dims D>
@@ -274,7 +327,7 @@ class Agent {
                  config_.seed + 1),
         buffer_(config_.buffer_capacity),
         rng_(config_.seed + 2),
-        act_ws_(learner_.model().make_workspace(1)) {
+        chooser_(learner_.model()) {
     learner_.set_thread_pool(*pool_);
     keep_good_state();
   }
@@ -302,32 +355,7 @@ class Agent {
   }
 
   void choose(const Obs& obs, const ActOptions& options) {
-    constexpr float nan = std::numeric_limits<float>::quiet_NaN();
-    decision_.mean.setConstant(nan);
-    decision_.std.setConstant(nan);
-    decision_.value = nan;
-    decision_.iterations = 0;
-    switch (options.policy) {
-      case ActingPolicy::planner: {
-        decision_ = planner_.plan(
-            model(), obs, PlanOptions{.first_step = options.first_step, .noise = options.noise, .budget = options.budget});
-        break;
-      }
-      case ActingPolicy::network: {
-        model().encode(obs, act_z_, act_ws_);
-        if (options.noise == Noise::none) {
-          model().policy_mean(act_z_, act_a_, act_ws_);
-        } else {
-          rng_.fill_normal(act_eps_.data(), D.action);
-          model().policy(act_z_, act_eps_, PolicyQuery{}, act_a_, act_ws_);
-        }
-        decision_.action = act_a_;
-        break;
-      }
-      case ActingPolicy::random:
-        for (int i = 0; i < D.action; ++i) decision_.action(i) = static_cast<float>(2.0 * rng_.uniform() - 1.0);
-        break;
-    }
+    chooser_.choose(model(), planner_, rng_, obs, options, decision_);
   }
 
   // Re-plans o_0..o_{Hr-1} of the first sequences with the current model (batch plan:
@@ -370,10 +398,7 @@ class Agent {
   Planner planner_;
   Buffer buffer_;
   Rng rng_;
-  typename Model::Workspace act_ws_;
-  nn::Batch<float, D.latent> act_z_ = nn::Batch<float, D.latent>(D.latent, 1);
-  nn::Batch<float, D.action> act_a_ = nn::Batch<float, D.action>(D.action, 1);
-  nn::Batch<float, D.action> act_eps_ = nn::Batch<float, D.action>(D.action, 1);
+  Chooser<D> chooser_;
   Decision decision_;
   Episode episode_;  // the episode being recorded (begin_episode, observe, end_episode)
   const Action missing_ = Action::Constant(std::numeric_limits<float>::quiet_NaN());

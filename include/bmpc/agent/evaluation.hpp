@@ -23,32 +23,41 @@ constexpr std::uint64_t eval_seed(std::uint64_t round, std::uint64_t episode) no
   return 1'000'000'007ull + round * 1000 + episode;
 }
 
-/// The agent's decision for `obs`, or nullptr when it has no finite action for it (even
-/// after restoring its last good weights; Agent::act throws NumericError then).
-template <Dims D>
-const typename Agent<D>::Decision* try_act(Agent<D>& agent, const typename Agent<D>::Obs& obs,
-                                           const ActOptions& options) {
+/// The decision of `acting` (an Agent or an Actor) for `obs`, or nullptr when it has no
+/// finite action for it (an Agent, even after restoring its last good weights; its act
+/// throws NumericError then).
+template <typename Acting>
+auto try_act(Acting& acting, const typename Acting::Obs& obs, const ActOptions& options)
+    -> const typename Acting::Decision* {
   try {
-    return &agent.act(obs, options);
+    return &acting.act(obs, options);
   } catch (const NumericError&) {
     return nullptr;
   }
 }
 
-/// \brief One evaluation episode of `policy` (no exploration, not stored) from
-/// `env.reset(seed)`, at most the agent's episode length; `on_step` sees every step
-/// (RolloutStep). A non-finite observation, reward or action ends it, named in the
-/// outcome.
-template <typename Env, Dims D, typename OnStep = IgnoreSteps>
-EpisodeOutcome evaluate_episode(Agent<D>& agent, Env& env, ActingPolicy policy, std::uint64_t seed,
-                                OnStep&& on_step = {}) {
+/// \brief One evaluation episode of `policy` by `acting` (an Agent, or an Actor on its
+/// weight snapshot): no exploration, not stored, from `env.reset(seed)`, at most
+/// `episode_length` steps; `on_step` sees every step (RolloutStep). A non-finite
+/// observation, reward or action ends it, named in the outcome.
+template <typename Env, typename Acting, typename OnStep = IgnoreSteps>
+EpisodeOutcome evaluate_episode(Acting& acting, long episode_length, Env& env, ActingPolicy policy,
+                                std::uint64_t seed, OnStep&& on_step = {}) {
   return run_episode(
-      env, seed, agent.config().episode_length,
-      [&](const typename Agent<D>::Obs& obs, bool first) -> const typename Agent<D>::Action* {
-        const auto* d = try_act(agent, obs, {.policy = policy, .first_step = first, .noise = Noise::none});
+      env, seed, episode_length,
+      [&](const typename Acting::Obs& obs, bool first) -> const typename Acting::Action* {
+        const auto* d = try_act(acting, obs, {.policy = policy, .first_step = first, .noise = Noise::none});
         return d == nullptr ? nullptr : &d->action;
       },
       std::forward<OnStep>(on_step));
+}
+
+/// \brief One evaluation episode of the agent's `policy`, at most its episode length
+/// (see the overload above).
+template <typename Env, Dims D, typename OnStep = IgnoreSteps>
+EpisodeOutcome evaluate_episode(Agent<D>& agent, Env& env, ActingPolicy policy, std::uint64_t seed,
+                                OnStep&& on_step = {}) {
+  return evaluate_episode(agent, agent.config().episode_length, env, policy, seed, std::forward<OnStep>(on_step));
 }
 
 /// \brief The mean return of `episodes` evaluation episodes of `policy`, seeded

@@ -4,24 +4,31 @@
 /// seed phase, pretraining, one update per step, the episode length as a time limit,
 /// periodic evaluation of the MPC and the network policy, checkpoints (with an exported
 /// policy beside each) and resume; metrics.csv and the added observers (the progress
-/// line, a stop flag, an application's own) see the run through TrainerObserver.
+/// line, a stop flag, an application's own) see the run through TrainerObserver. The same
+/// loop runs online (run_online): an Actor acts while an OnlineLearner learns beside it.
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <limits>
+#include <optional>
 #include <span>
+#include <stop_token>
+#include <thread>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "bmpc/agent/actor.hpp"
 #include "bmpc/agent/agent.hpp"
 #include "bmpc/agent/checkpoint.hpp"
 #include "bmpc/agent/distributed_run.hpp"
 #include "bmpc/agent/evaluation.hpp"
 #include "bmpc/agent/metrics.hpp"
 #include "bmpc/agent/observer.hpp"
+#include "bmpc/agent/online_learner.hpp"
 #include "bmpc/agent/progress.hpp"
 #include "bmpc/agent/rollout.hpp"
 #include "bmpc/agent/trainer_config.hpp"
@@ -113,9 +120,14 @@ class Trainer {
     make_output_dir();
     if (metrics_.is_open()) state_.metrics_bytes = metrics_.bytes();
     state_.ranks = group_.ranks();
-    if (agent_.weights_finite()) group_.before_save(checkpoint_path());
-    save_training_checkpoint(agent_, config_, state_, checkpoint_path());
-    if (config_.export_policy) export_policy(agent_, policy_path());
+    if (online_ != nullptr) {  // the learner writes it, once it has every record before now
+      online_->learner.request_save(config_, state_, checkpoint_path(),
+                                    config_.export_policy ? policy_path() : std::filesystem::path(), online_->thread != nullptr);
+    } else {
+      if (agent_.weights_finite()) group_.before_save(checkpoint_path());
+      save_training_checkpoint(agent_, config_, state_, checkpoint_path());
+      if (config_.export_policy) export_policy(agent_, policy_path());
+    }
     last_checkpoint_ = state_.step;
     notify([&](TrainerObserver& o) { o.on_checkpoint(info(), checkpoint_path()); });
   }
@@ -146,8 +158,60 @@ class Trainer {
       }
     }
     if (state_.step >= config_.total_steps) evaluate_all();
+    if (online_ != nullptr) finish_online();
     if (!config_.output_dir.empty()) save();
     notify([&](TrainerObserver& o) { o.on_run_end(info()); });
+  }
+
+  /// \brief Runs as run() does with the online parts (docs/online.md): an Actor acts
+  /// with a weight snapshot and records every step into a queue, and an OnlineLearner
+  /// takes the records into the replay buffer, updates and publishes new weights.
+  /// OnlineMode::lock_step drives both on this thread with every update where run()
+  /// runs it: the same run, metrics and checkpoints to the byte. OnlineMode::threads runs
+  /// the learner on a thread of its own (on the agent's pool) while the actor acts here
+  /// (on a pool of `online.actor_threads`), neither waiting for the other; evaluations
+  /// use the actor's snapshot, checkpoints are written by the learner, and observers'
+  /// on_update is not called. One process only. Returns what the parts did.
+  OnlineSummary run_online(const OnlineConfig& online, OnlineMode mode) {
+    online.validate();
+    if (group_.ranks() > 1) throw ConfigError("Trainer::run_online: online learning runs on one process");
+    if (state_.step >= config_.total_steps) return {};
+    const long updates_before = agent_.total_updates();
+    const bool threads = mode == OnlineMode::threads;
+    online::TransitionQueue<D> queue(static_cast<std::size_t>(online.queue_capacity));
+    online::WeightExchange<typename AgentType::Model> weights(agent_.model());
+    std::optional<ThreadPool> actor_pool;
+    std::optional<Actor<D>> actor;
+    if (threads) {
+      actor_pool.emplace(online.actor_threads);
+      actor.emplace(agent_, weights, queue, *actor_pool);
+    } else {
+      actor.emplace(agent_, weights, queue, SharePlanner{});
+    }
+    OnlineLearner<D> learner(agent_, queue, weights, online);
+    std::jthread thread;
+    Online parts{*actor, learner, threads ? &thread : nullptr, {}};
+    online_ = &parts;
+    if (threads) thread = std::jthread([&](std::stop_token stop) { learner.run(stop); });
+    try {
+      run();
+    } catch (...) {
+      online_ = nullptr;
+      throw;  // the thread stops and joins as it goes out of scope
+    }
+    online_ = nullptr;
+    OnlineSummary& out = parts.summary;
+    const LearnerReport& r = learner.report_view();
+    out.dropped = static_cast<long>(queue.dropped());
+    out.received = static_cast<long>(r.received.load());
+    out.updates = static_cast<long>(r.updates.load()) - updates_before;
+    out.missed_updates = static_cast<long>(r.missed_updates.load());
+    out.owed_updates = static_cast<long>(r.owed.load());
+    out.cut_episodes = static_cast<long>(r.cut_episodes.load());
+    out.held_actions = actor->held_actions();
+    out.snapshots = actor->snapshots();
+    if (out.recorded > 0) out.mean_staleness /= static_cast<double>(out.recorded);
+    return out;
   }
 
   /// Mean return of eval_episodes evaluation episodes (evaluate_episode: no
@@ -161,10 +225,14 @@ class Trainer {
     for (int e = 0; e < config_.eval_episodes; ++e) {
       if (!group_.runs_eval_episode(e)) continue;
       const auto seed = eval_seed(static_cast<std::uint64_t>(state_.evaluations), static_cast<std::uint64_t>(e));
-      const EpisodeOutcome out = evaluate_episode(agent_, eval_env_, policy, seed, [&](const auto& s) {
+      const auto on_step = [&](const auto& s) {
         const EvalStep at{.policy = policy, .episode = e, .step = s.steps, .last = s.last};
         notify([&](TrainerObserver& o) { o.on_eval_step(info(), at); });
-      });
+      };
+      const long length = agent_.config().episode_length;
+      const EpisodeOutcome out = online_ != nullptr
+                                     ? evaluate_episode(online_->actor, length, eval_env_, policy, seed, on_step)
+                                     : evaluate_episode(agent_, length, eval_env_, policy, seed, on_step);
       if (out.bad != nullptr) {
         drop_episode(out.bad, state_.step, false, nullptr);
         continue;
@@ -202,14 +270,22 @@ class Trainer {
 
   // What every report carries.
   RunInfo info() const {
-    return {.state = state_,
-            .config = config_,
-            .wall_seconds = std::chrono::duration<double>(Clock::now() - start_).count(),
-            .start_step = start_step_,
-            .seed_steps = agent_.config().seed_steps,
-            .skipped_updates = agent_.skipped_updates(),
-            .restored_weights = agent_.restored_weights(),
-            .value_scale = agent_.learner().scale().value()};
+    RunInfo out{.state = state_,
+                .config = config_,
+                .wall_seconds = std::chrono::duration<double>(Clock::now() - start_).count(),
+                .start_step = start_step_,
+                .seed_steps = agent_.config().seed_steps};
+    if (online_ != nullptr) {  // the agent is the learner's: its counters come from its report
+      const LearnerReport& r = online_->learner.report_view();
+      out.skipped_updates = static_cast<long>(r.skipped_updates.load(std::memory_order_relaxed));
+      out.restored_weights = static_cast<long>(r.restored_weights.load(std::memory_order_relaxed));
+      out.value_scale = r.value_scale.load(std::memory_order_relaxed);
+    } else {
+      out.skipped_updates = agent_.skipped_updates();
+      out.restored_weights = agent_.restored_weights();
+      out.value_scale = agent_.learner().scale().value();
+    }
+    return out;
   }
 
   // Calls `f` on metrics.csv and the added observers, in that order.
@@ -227,7 +303,7 @@ class Trainer {
     ++state_.dropped_in_a_row;
     if (training) {
       ++state_.episode;
-      agent_.check_weights();
+      if (online_ == nullptr) agent_.check_weights();  // online: the learner does, at the dropped record
       const EpisodeReport report{.episode_return = 0, .dropped = what, .stats = *stats};
       notify([&](TrainerObserver& o) { o.on_episode_end(info(), report); });
     }
@@ -240,25 +316,35 @@ class Trainer {
 
   // One training episode through run_episode: random actions in the seed phase, then
   // the planner; each step is observed by the agent (unless not finite) and followed by
-  // its update (the whole pretraining at the seed phase's last step).
+  // its update (the whole pretraining at the seed phase's last step). Online the actor
+  // acts and records, and the learner (at once in lock-step) observes and updates.
   void run_episode(long seed_steps) {
     using Action = typename AgentType::Action;
     EpisodeStats stats;
     const std::int64_t start = state_.step;
     const auto act = [&](const typename AgentType::Obs& obs, bool first) -> const Action* {
       const bool random = state_.step <= seed_steps;
+      const ActOptions options{.policy = random ? ActingPolicy::random : ActingPolicy::planner, .first_step = first};
       const auto t0 = Clock::now();
-      const auto* d = try_act(agent_, obs, {.policy = random ? ActingPolicy::random : ActingPolicy::planner, .first_step = first});
-      if (d == nullptr) return nullptr;
-      if (!random) {
+      const Action* action = nullptr;
+      if (online_ != nullptr) {
+        action = &online_->actor.act(obs, options).action;
+      } else if (const auto* d = try_act(agent_, obs, options)) {
+        action = &d->action;
+      }
+      if (action != nullptr && !random) {
         stats.plan_seconds += std::chrono::duration<double>(Clock::now() - t0).count();
         ++stats.plans;
       }
-      return &d->action;
+      return action;
     };
     const auto on_step = [&](const auto& s) {
       if (s.result == nullptr) {
-        if (s.steps == 0 && s.bad == nullptr) agent_.begin_episode(s.observation);
+        if (s.steps == 0 && s.bad == nullptr) begin_episode(s.observation);
+        if (s.steps == 0 && s.bad != nullptr && online_ != nullptr) {
+          online_->actor.drop_episode();
+          if (online_->thread == nullptr) online_->learner.process();
+        }
         return;
       }
       const auto& res = *s.result;
@@ -268,30 +354,65 @@ class Trainer {
                           ", but the model is not episodic: set ModelConfig::episodic (bmpc-train --episodic) so "
                           "that the value does not bootstrap through terminations");
       }
-      // A non-finite result is not stored; the step and its update still count.
-      if (s.bad == nullptr) agent_.observe(res.observation, static_cast<float>(res.reward), res.terminated);
-      if (state_.step == seed_steps) {
-        if (agent_.buffer().num_episodes() == 0) {
-          throw Error("Trainer: the seed phase (" + std::to_string(seed_steps) +
-                      " steps) ended before the first episode finished; raise seed_steps");
+      if (online_ != nullptr) {
+        online_->actor.observe(res.observation, static_cast<float>(res.reward), res.terminated, s.last);
+        OnlineSummary& sum = online_->summary;
+        const long stale = static_cast<long>(online_->learner.report_view().published.load(std::memory_order_relaxed) -
+                                             online_->actor.weights_version());
+        ++sum.recorded;
+        sum.mean_staleness += static_cast<double>(stale);  // a sum until the run ends
+        sum.max_staleness = std::max(sum.max_staleness, stale);
+        if (online_->thread == nullptr) online_->learner.process();
+        else if (online_->learner.failed()) online_->learner.rethrow_failure();
+      } else {
+        // A non-finite result is not stored; the step and its update still count.
+        if (s.bad == nullptr) agent_.observe(res.observation, static_cast<float>(res.reward), res.terminated);
+        if (state_.step == seed_steps) {
+          if (agent_.buffer().num_episodes() == 0) {
+            throw Error("Trainer: the seed phase (" + std::to_string(seed_steps) +
+                        " steps) ended before the first episode finished; raise seed_steps");
+          }
+          for (long i = 0; i < seed_steps; ++i) update(UpdatePhase::pretraining, stats);
+        } else if (state_.step > seed_steps) {
+          update(UpdatePhase::training, stats);
         }
-        for (long i = 0; i < seed_steps; ++i) update(UpdatePhase::pretraining, stats);
-      } else if (state_.step > seed_steps) {
-        update(UpdatePhase::training, stats);
       }
       ++state_.step;
       if (s.bad == nullptr) notify([&](TrainerObserver& o) { o.on_step(info()); });
     };
     const EpisodeOutcome out = bmpc::run_episode(env_, config_.env_seed + static_cast<std::uint64_t>(state_.episode),
                                                  agent_.config().episode_length, act, on_step);
+    if (online_ != nullptr) {  // the losses are the learner's, the plans the actor's
+      EpisodeStats learned = online_->learner.take_stats();
+      learned.plan_seconds = stats.plan_seconds;
+      learned.plans = stats.plans;
+      stats = learned;
+    }
     if (out.bad != nullptr) return drop_episode(out.bad, start + out.bad_at, true, &stats);
     group_.episode_ended(out.steps, agent_.config().episode_length);
-    agent_.end_episode();
+    if (online_ == nullptr) agent_.end_episode();  // online: the learner stores it at its last record
     state_.dropped_in_a_row = 0;
     ++state_.episode;
     train_returns_.push_back(out.total);
     const EpisodeReport report{.episode_return = out.total, .dropped = nullptr, .stats = stats};
     notify([&](TrainerObserver& o) { o.on_episode_end(info(), report); });
+  }
+
+  // The run ends: the learner thread takes the records left and stops, so that the final
+  // checkpoint is written on this thread with every update the learner ran.
+  void finish_online() {
+    if (online_->thread != nullptr) {
+      online_->thread->request_stop();
+      online_->thread->join();
+      online_->thread = nullptr;
+      online_->learner.rethrow_failure();
+    }
+    online_->learner.finish(state_.step);
+  }
+
+  void begin_episode(const typename AgentType::Obs& first) {
+    if (online_ != nullptr) online_->actor.begin_episode(first, state_.step);
+    else agent_.begin_episode(first);
   }
 
   void update(UpdatePhase phase, EpisodeStats& stats) {
@@ -329,6 +450,14 @@ class Trainer {
   EvalResult last_mpc_eval_, last_policy_eval_;
   MetricsCsv metrics_;
   std::vector<TrainerObserver*> observers_;
+  // The online parts while run_online runs.
+  struct Online {
+    Actor<D>& actor;
+    OnlineLearner<D>& learner;
+    std::jthread* thread;  // the learner's, until it stops; nullptr in lock-step
+    OnlineSummary summary;
+  };
+  Online* online_ = nullptr;
   Clock::time_point start_ = Clock::now();
   std::int64_t start_step_ = 0;
   long last_checkpoint_ = 0;

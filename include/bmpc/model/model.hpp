@@ -162,6 +162,16 @@ class Model {
   /// Parameters of value member `q` (0 ≤ q < num_q) inside the model arena.
   const S* value_params(int q) const noexcept { return params_.data() + value_offset + q * Value::param_count; }
 
+  /// Copies the parameters of `other`, a model of the same configuration, without
+  /// allocating: how the actor's weight snapshots are refreshed (bmpc/online/).
+  void copy_parameters_from(const Model& other) noexcept {
+    BMPC_ASSERT(termination_params_.size() == other.termination_params_.size(),
+                "Model::copy_parameters_from: the models differ in their termination head");
+    params_ = other.params_;
+    for (std::size_t k = 0; k < policy_params_.size(); ++k) policy_params_[k] = other.policy_params_[k];
+    termination_params_ = other.termination_params_;
+  }
+
   /// The state (docs/design.md, "State"): one trainable tensor per network.
   template <typename V>
   void visit_state(V&& v) {

@@ -1,0 +1,187 @@
+// Online learning (docs/online.md): the actor and the learner parts driven in lock-step
+// are the synchronous Trainer to the byte; on threads they lose nothing the actor
+// records, whether the learner is much slower or much faster than the actor; the
+// queue and the weight exchange hand over whole records and whole snapshots. The cases
+// tagged [threads] also run under ThreadSanitizer (online_tsan_tests).
+
+#include <catch2/catch.hpp>
+
+#include <atomic>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+
+#include "bmpc/agent.hpp"
+#include "bmpc/env/point_mass.hpp"
+#include "support/light_agent.hpp"
+
+using namespace bmpc;
+namespace fs = std::filesystem;
+
+namespace online_test {
+
+std::string file_text(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+TrainerConfig run_settings(long steps, const fs::path& dir) {
+  TrainerConfig run;
+  run.total_steps = steps;
+  run.eval_every = 150;
+  run.eval_episodes = 2;
+  run.checkpoint_every = 100;
+  run.output_dir = dir;
+  run.timing_columns = false;
+  return run;
+}
+
+// A fixed-seed run of `recipe` by Trainer::run and by run_online in lock-step: metrics,
+// configuration, checkpoint and policy files are the same bytes.
+template <Recipe R>
+void same_as_synchronous(const fs::path& root) {
+  constexpr Dims D = recipe_dims(test::kLightDims, R);
+  const AgentConfig config = apply_recipe(test::light_config(5), R);
+  const long steps = 330;  // a seed phase of 120, reanalyses, evaluations, checkpoints, a partial last episode
+  {
+    Agent<D> agent(config, steps);
+    PointMass env;
+    Trainer trainer(agent, env, env, run_settings(steps, root / "sync"));
+    trainer.run();
+  }
+  {
+    Agent<D> agent(config, steps);
+    PointMass env;
+    Trainer trainer(agent, env, env, run_settings(steps, root / "lock_step"));
+    trainer.run_online(OnlineConfig{}, OnlineMode::lock_step);
+  }
+  for (const char* file : {"metrics.csv", "config.toml", "checkpoint.bin", "policy.bin"}) {
+    INFO(file);
+    const std::string sync = file_text(root / "sync" / file);
+    CHECK(!sync.empty());
+    const bool same = sync == file_text(root / "lock_step" / file);
+    CHECK(same);
+  }
+}
+
+// A point mass whose steps take `delay` of wall time, like a robot's control period.
+struct TimedPointMass : PointMass {
+  std::chrono::microseconds delay{0};
+  StepResult<4> step(const ActionVector<2>& a) {
+    if (delay.count() > 0) std::this_thread::sleep_for(delay);
+    return PointMass::step(a);
+  }
+};
+
+}  // namespace online_test
+
+TEST_CASE("online in lock-step is the synchronous trainer to the byte (BMPC and TD-MPC2)", "[online]") {
+  const fs::path root = fs::temp_directory_path() / ("bmpc_online_lock_step_" + std::to_string(::getpid()));
+  fs::remove_all(root);
+  SECTION("BMPC") { online_test::same_as_synchronous<Recipe::bmpc>(root / "bmpc"); }
+  SECTION("TD-MPC2") { online_test::same_as_synchronous<Recipe::tdmpc2>(root / "tdmpc2"); }
+  fs::remove_all(root);
+}
+
+TEST_CASE("the queue is bounded: a full one refuses the newest record and counts it", "[online]") {
+  online::SpscQueue<int> queue(3);
+  CHECK(queue.capacity() == 3);
+  for (int i = 0; i < 3; ++i) CHECK(queue.try_push(i));
+  CHECK_FALSE(queue.try_push(3));
+  CHECK(queue.dropped() == 1);
+  int x = -1;
+  REQUIRE(queue.try_pop(x));
+  CHECK(x == 0);
+  CHECK(queue.try_push(4));  // room again; the order is kept
+  for (int want : {1, 2, 4}) {
+    REQUIRE(queue.try_pop(x));
+    CHECK(x == want);
+  }
+  CHECK_FALSE(queue.try_pop(x));
+  CHECK(queue.pushed() == 4);
+  CHECK(queue.popped() == 4);
+  CHECK_THROWS_AS(online::SpscQueue<int>(0), ConfigError);
+}
+
+TEST_CASE("the weight exchange hands over whole snapshots, the newest, while the learner writes", "[online][threads]") {
+  using Model = Agent<test::kLightDims>::Model;
+  Model learner(test::light_config().resolved(1000).model);
+  learner.model_params().setConstant(0.0f);
+  online::WeightExchange<Model> weights(learner);
+  CHECK_FALSE(weights.acquire());  // nothing new yet
+  // One thread publishes version v with every parameter equal to v; the reader must
+  // never see a mix of two versions, nor a version older than one it saw.
+  std::atomic<bool> done{false};
+  std::thread writer([&] {
+    for (int v = 1; v <= 2000; ++v) {
+      learner.model_params().setConstant(static_cast<float>(v));
+      for (int k = 0; k < Model::num_policies; ++k) learner.policy_params(k).setConstant(static_cast<float>(v));
+      weights.publish(learner, v);
+    }
+    done = true;
+  });
+  std::int64_t seen = 0;
+  long taken = 0, torn = 0, backwards = 0;
+  while (!done.load() || weights.published_version() != seen) {
+    if (!weights.acquire()) continue;
+    ++taken;
+    const Model& m = weights.current();
+    const float v = static_cast<float>(weights.current_version());
+    if (!(m.model_params().array() == v).all() || !(m.policy_params(0).array() == v).all()) ++torn;
+    if (weights.current_version() < seen) ++backwards;
+    seen = weights.current_version();
+  }
+  writer.join();
+  CHECK(taken > 0);
+  CHECK(torn == 0);
+  CHECK(backwards == 0);
+  CHECK(seen == 2000);  // the newest one is always reached
+}
+
+TEST_CASE("online on threads: nothing the actor records is lost, with a learner much slower or faster", "[online][threads]") {
+  const fs::path root = fs::temp_directory_path() / ("bmpc_online_threads_" + std::to_string(::getpid()));
+  fs::remove_all(root);
+  // Slow: four updates owed per step, a step every 0.2 ms, a queue of 64 records, so
+  // that the learner falls behind and the queue fills. Fast: an update every tenth step.
+  const auto [ratio, delay_us, queue] = GENERATE(std::tuple{4.0, 200, 64L}, std::tuple{0.1, 2000, 4096L});
+  INFO("update ratio " << ratio);
+  constexpr long steps = 400;
+  Agent<test::kLightDims> agent(test::light_config(), steps);
+  online_test::TimedPointMass env;
+  env.delay = std::chrono::microseconds(delay_us);
+  TrainerConfig run = online_test::run_settings(steps, root / "run");
+  run.eval_episodes = 0;
+  run.checkpoint_every = 0;
+  Trainer trainer(agent, env, env, run);
+  OnlineConfig online;
+  online.update_ratio = ratio;
+  online.queue_capacity = queue;
+  const OnlineSummary sum = trainer.run_online(online, OnlineMode::threads);
+  WARN("update ratio " << ratio << ": " << sum.dropped << " records dropped, " << sum.cut_episodes << " episodes cut, "
+                       << sum.updates << " updates, " << sum.owed_updates << " owed, staleness " << sum.mean_staleness
+                       << " (at most " << sum.max_staleness << ")");
+  CHECK(trainer.state().step == steps);
+  CHECK(sum.recorded == steps);
+  CHECK(sum.received == sum.recorded - sum.dropped);
+  CHECK(sum.snapshots > 0);
+  CHECK(sum.held_actions == 0);
+  // The final checkpoint holds every episode that ended: 8 of 50 steps, less any cut at
+  // a gap the full queue left (then stored in parts: fewer records, more episodes).
+  Agent<test::kLightDims> loaded(test::light_config(), steps);
+  const RunState at = load_training_checkpoint(loaded, trainer.checkpoint_path());
+  CHECK(at.step == steps);
+  const auto& buffer = loaded.buffer();
+  const long stored_steps = static_cast<long>(buffer.size() - buffer.num_episodes());
+  CHECK(stored_steps + sum.dropped == steps);  // every step recorded is stored or counted as dropped
+  CHECK(buffer.num_episodes() >= 8);
+  // Updates: the pretraining, then `ratio` per training step, as far as the learner got.
+  CHECK(loaded.total_updates() == sum.updates);
+  // Every step counts, those the full queue refused too (the learner sees their numbers).
+  CHECK(sum.updates + sum.owed_updates + sum.missed_updates == 120 + static_cast<long>(ratio * (steps - 121) + 1e-9));
+  if (queue > steps) CHECK(sum.dropped == 0);  // a queue that cannot fill loses nothing
+  fs::remove_all(root);
+}
