@@ -2,6 +2,10 @@
 
 #include <catch2/catch.hpp>
 
+#include <algorithm>
+#include <chrono>
+#include <vector>
+
 #include "bmpc/env.hpp"
 
 using namespace bmpc;
@@ -36,6 +40,7 @@ static_assert(Environment<Counter>);
 static_assert(Environment<PointMass>);
 static_assert(Environment<ActionRepeat<PointMass>>);
 static_assert(Environment<TimeLimit<ActionRepeat<Counter>>>);
+static_assert(Environment<RealTime<ActionRepeat<Counter>>>);
 static_assert(!Environment<int>);
 static_assert(!Environment<NoStep>);
 static_assert(Resettable<NoStep> && !Steppable<NoStep>);
@@ -51,6 +56,45 @@ TEST_CASE("action repeat sums rewards and stops when the episode ends", "[env]")
   CHECK(r.reward == 1.0);
   CHECK(r.terminated);
   CHECK_THROWS_AS(ActionRepeat<Counter>(Counter{}, 0), ConfigError);
+}
+
+TEST_CASE("real time: a period per tick, the held action when the new one is late, counted", "[env]") {
+  using namespace std::chrono;
+  struct Recorder : Counter {
+    std::vector<float> applied;
+    StepResult<1> step(const ActionVector<1>& a) {
+      applied.push_back(a(0));
+      return Counter::step(a);
+    }
+  };
+  RealTime<Recorder> env(Recorder{}, milliseconds(10));
+  RealTime<Recorder>::Clock::time_point t{};  // simulated time: the actor's computing advances it
+  env.set_clock([&] { return t; }, [&](RealTime<Recorder>::Clock::time_point until) { t = std::max(t, until); });
+  env.reset(0);
+  const auto at = [](float x) { return ActionVector<1>::Constant(x); };
+  t += milliseconds(3);  // on time: applied for the first period, returned at its end
+  auto r = env.step(at(1));
+  CHECK(t == RealTime<Recorder>::Clock::time_point(milliseconds(10)));
+  CHECK(r.reward == 1.0);
+  t += milliseconds(25);  // late by two periods: they ran on the held action
+  r = env.step(at(2));
+  CHECK(env.inner().applied == std::vector<float>{1, 1, 1, 2});
+  CHECK(r.reward == 3.0);  // the rewards of every period since the last step
+  CHECK(r.observation(0) == 4.0f);
+  CHECK(env.late_actions() == 2);
+  CHECK(t == RealTime<Recorder>::Clock::time_point(milliseconds(40)));
+  // An episode that ends while the actor is late returns there.
+  env.inner().end = 5;
+  t += milliseconds(15);
+  r = env.step(at(3));
+  CHECK(r.terminated);
+  CHECK(env.inner().applied.back() == 2.0f);
+  CHECK(env.late_actions() == 3);
+  // Unpaced (period 0): the inner environment as it is.
+  RealTime<Counter> unpaced(Counter{}, nanoseconds(0));
+  unpaced.reset(0);
+  CHECK(unpaced.step(at(0)).reward == 1.0);
+  CHECK_THROWS_AS(RealTime<Counter>(Counter{}, milliseconds(-1)), ConfigError);
 }
 
 TEST_CASE("the time limit truncates after max_steps", "[env]") {

@@ -125,6 +125,19 @@ inline void add_train_options(CLI::App& app, TrainOptions& o, bool& list) {
   app.add_flag("--no-timing", o.no_timing,
                "leave plan_ms, steps_per_s and wall_s empty in metrics.csv: the same seed and threads then "
                "write the same file");
+  app.add_flag("--online", o.online,
+               "learn as on a robot (docs/online.md): the task runs in wall-clock time, an actor acts while a "
+               "learner thread updates")->group("online");
+  app.add_option("--control-period-ms", o.control_period_ms,
+                 "--online: the control period (0: the task's agent step in simulated time)")
+      ->capture_default_str()->check(CLI::Range(0.0, 10000.0))->group("online");
+  app.add_option("--update-ratio", o.online_config.update_ratio, "--online: updates per environment step after the seed phase")
+      ->capture_default_str()->check(CLI::Range(1e-3, 1000.0))->group("online");
+  app.add_option("--publish-every", o.online_config.publish_every, "--online: updates between weight snapshots for the actor")
+      ->capture_default_str()->check(kPositive)->group("online");
+  app.add_option("--actor-threads", o.online_config.actor_threads,
+                 "--online: the actor's planner threads (--threads are the learner's)")
+      ->capture_default_str()->check(CLI::Range(1, 256))->group("online");
   app.add_option("--out", o.out, "output folder (default out/<task>-<recipe>-<preset>-s<seed>)");
   app.add_option("--resume", o.resume, "continue from this checkpoint")->check(CLI::ExistingFile);
   app.add_option("--config", o.config,

@@ -3,6 +3,7 @@
 // instantiations (one per task size and model preset, each compiled in its own file).
 
 #include <bmpc/agent/config.hpp>
+#include <bmpc/agent/online_learner.hpp>
 #include <bmpc/agent/trainer_config.hpp>
 #include <bmpc/core/dims.hpp>
 #include <bmpc/distributed/communicator.hpp>
@@ -42,6 +43,10 @@ struct TrainOptions {
   long stop_at = -1;     // stop at the first episode end at or after this step (-1: run to steps)
   long seed_steps = -1;  // -1: max(1000, 5 · episode length) = 2500
   bool no_timing = false;  // leave the timing columns of metrics.csv empty (reproducible files)
+  // --online (docs/online.md): the task in wall-clock time, an actor and a learner thread.
+  bool online = false;
+  double control_period_ms = 0;   // 0: the task's own (its agent step in simulated time)
+  bmpc::OnlineConfig online_config;
   std::filesystem::path out;
   std::filesystem::path resume;
   std::filesystem::path config;  // a config.toml to replay (--config)

@@ -4,6 +4,7 @@
 
 #include <bmpc/bmpc.hpp>
 
+#include <chrono>
 #include <cstdio>
 #include <memory>
 #include <unistd.h>
@@ -23,9 +24,23 @@ inline void print_eval(const char* what, const bmpc::EvalResult& mpc, const bmpc
 
 template <int Obs, int Act, bmpc::Dims D>
 int train(const TrainOptions& o) {
-  using Env = dmc::DmcEnv<Obs, Act>;
-  Env train_env = dmc::make_dmc_env<Obs, Act>(o.task);
-  Env eval_env = dmc::make_dmc_env<Obs, Act>(o.task);
+  // --online runs the training task in wall-clock time (docs/online.md); evaluation and
+  // every other run are unpaced (a period of 0).
+  using Env = bmpc::RealTime<dmc::DmcEnv<Obs, Act>>;
+  if (o.online && o.comm != nullptr && o.comm->size() > 1) {
+    throw bmpc::ConfigError("--online runs on one process, not with --mpi");
+  }
+  Env train_env = [&] {
+    dmc::DmcEnv<Obs, Act> inner = dmc::make_dmc_env<Obs, Act>(o.task);
+    double ms = 0;  // unpaced
+    if (o.online) {  // the task's agent step in simulated time, unless --control-period-ms says otherwise
+      const mjModel* m = inner.inner().task().physics().model();
+      ms = o.control_period_ms > 0 ? o.control_period_ms
+                                   : 1e3 * m->opt.timestep * dmc::task_info(o.task).sub_steps * dmc::kActionRepeat;
+    }
+    return Env(std::move(inner), std::chrono::nanoseconds(static_cast<long long>(ms * 1e6)));
+  }();
+  Env eval_env(dmc::make_dmc_env<Obs, Act>(o.task), std::chrono::nanoseconds(0));
   // Across processes (docs/distributed.md) rank r > 0 has its own seeds and its own
   // folder <out>/rank<r>; rank 0 is the single-process run, and the only one that prints.
   bmpc::Communicator& comm = o.comm != nullptr ? *o.comm : bmpc::single_process();
@@ -61,7 +76,7 @@ int train(const TrainOptions& o) {
   trainer.add_observer(stop);
   std::unique_ptr<VideoObserver> video;
   if (o.video.every > 0 && rank == 0) {
-    video = std::make_unique<VideoObserver>(o.video, eval_env.inner().task().physics(),
+    video = std::make_unique<VideoObserver>(o.video, eval_env.inner().inner().task().physics(),
                                             dmc::task_info(o.task).sub_steps, dmc::kActionRepeat,
                                             dmc::kAgentStepsPerEpisode, o.out / "videos");
     trainer.add_observer(*video);
@@ -83,7 +98,18 @@ int train(const TrainOptions& o) {
     return 0;
   }
   stop_on_signals();
-  trainer.run();
+  if (o.online) {
+    std::printf("online: control period %.1f ms in wall-clock time; the actor plans on %d thread(s), the learner updates on %d\n",
+                1e-6 * static_cast<double>(train_env.period().count()), o.online_config.actor_threads, o.threads);
+    std::fflush(stdout);
+    const bmpc::OnlineSummary s = trainer.run_online(o.online_config, bmpc::OnlineMode::threads);
+    std::printf("online: %ld steps recorded (%ld dropped), %ld late actions; %ld updates (%ld owed, %ld missed); "
+                "weights %.1f updates stale on average, %ld at most\n",
+                s.recorded, s.dropped, train_env.late_actions(), s.updates, s.owed_updates, s.missed_updates,
+                s.mean_staleness, s.max_staleness);
+  } else {
+    trainer.run();
+  }
   if (trainer.state().step < o.steps) {
     std::printf("stopped at step %lld of %ld; continue with --resume %s\n",
                 static_cast<long long>(trainer.state().step), o.steps, trainer.checkpoint_path().c_str());

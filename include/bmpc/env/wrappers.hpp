@@ -1,8 +1,12 @@
 #pragma once
 /// \file
-/// \brief Environment wrappers: action repeat (rewards summed) and a time limit.
+/// \brief Environment wrappers: action repeat (rewards summed), a time limit, and a
+/// simulator run in wall-clock time as a robot runs (RealTime).
 
+#include <chrono>
 #include <cstdint>
+#include <functional>
+#include <thread>
 #include <utility>
 
 #include "bmpc/core/error.hpp"
@@ -89,6 +93,87 @@ class TimeLimit {
   E env_;
   int max_steps_;
   int steps_ = 0;
+};
+
+/// \brief Runs a simulated environment as a robot runs: one inner step per control
+/// period of wall-clock time, whoever is late. The period starting at a tick uses the
+/// latest action that arrived in it; when the period ends before a new action arrives,
+/// it ran on the previous action, held (late_actions() counts these periods). step()
+/// returns at the next tick with the observation there and the rewards of every period
+/// since the last step. A period of 0 runs the inner environment as it is, unpaced.
+/// \tparam E the wrapped Environment; one of its steps is one control period
+template <Environment E>
+class RealTime {
+ public:
+  static constexpr int obs_dim = E::obs_dim;        ///< observation size of E
+  static constexpr int action_dim = E::action_dim;  ///< action size of E
+  using Clock = std::chrono::steady_clock;          ///< the wall clock
+  /// The time now (replaceable for tests: set_clock).
+  using Now = std::function<Clock::time_point()>;
+  /// Waits until a time (replaceable for tests: set_clock).
+  using SleepUntil = std::function<void(Clock::time_point)>;
+
+  /// Wraps `env` with a control period of `period` (0: unpaced); ConfigError if negative.
+  RealTime(E env, std::chrono::nanoseconds period) : env_(std::move(env)), period_(period) {
+    if (period.count() < 0) throw ConfigError("RealTime: the control period must not be negative");
+  }
+
+  /// Replaces the clock and the wait (a test's simulated time).
+  void set_clock(Now now, SleepUntil sleep_until) {
+    now_ = std::move(now);
+    sleep_until_ = std::move(sleep_until);
+  }
+
+  /// Resets the inner environment; the first period starts now, holding a zero action.
+  Observation<obs_dim> reset(std::uint64_t seed) {
+    Observation<obs_dim> obs = env_.reset(seed);
+    held_.setZero();
+    tick_ = now_();
+    return obs;
+  }
+
+  /// Applies `action` as the period it arrived in allows (see the class), then waits for
+  /// the next tick.
+  StepResult<obs_dim> step(const ActionVector<action_dim>& action) {
+    if (period_.count() == 0) return env_.step(action);
+    StepResult<obs_dim> out;
+    double total = 0.0;
+    // Periods that ended before the action arrived ran on the held one.
+    while (now_() >= tick_ + period_) {
+      out = env_.step(held_);
+      total += out.reward;
+      tick_ += period_;
+      ++late_;
+      if (out.terminated || out.truncated) {
+        out.reward = total;
+        return out;
+      }
+    }
+    out = env_.step(action);
+    out.reward += total;
+    held_ = action;
+    tick_ += period_;
+    sleep_until_(tick_);
+    return out;
+  }
+
+  /// Control periods that ran on a held action because the new one was late.
+  long late_actions() const noexcept { return late_; }
+  /// The control period (0: unpaced).
+  std::chrono::nanoseconds period() const noexcept { return period_; }
+  /// The wrapped environment.
+  E& inner() noexcept { return env_; }
+  /// The wrapped environment.
+  const E& inner() const noexcept { return env_; }
+
+ private:
+  E env_;
+  std::chrono::nanoseconds period_;
+  Now now_ = [] { return Clock::now(); };
+  SleepUntil sleep_until_ = [](Clock::time_point t) { std::this_thread::sleep_until(t); };
+  ActionVector<action_dim> held_ = ActionVector<action_dim>::Zero();
+  Clock::time_point tick_{};
+  long late_ = 0;
 };
 
 }  // namespace bmpc
