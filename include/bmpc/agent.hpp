@@ -10,5 +10,6 @@
 #include "bmpc/agent/distributed_run.hpp"
 #include "bmpc/agent/evaluation.hpp"
 #include "bmpc/agent/online_learner.hpp"
+#include "bmpc/agent/progress.hpp"
 #include "bmpc/agent/rollout.hpp"
 #include "bmpc/agent/trainer.hpp"

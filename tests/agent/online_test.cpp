@@ -29,17 +29,6 @@ std::string file_text(const fs::path& p) {
   return s.str();
 }
 
-TrainerConfig run_settings(long steps, const fs::path& dir) {
-  TrainerConfig run;
-  run.total_steps = steps;
-  run.eval_every = 150;
-  run.eval_episodes = 2;
-  run.checkpoint_every = 100;
-  run.output_dir = dir;
-  run.timing_columns = false;
-  return run;
-}
-
 // A fixed-seed run of `recipe` by Trainer::run and by run_online in lock-step: metrics,
 // configuration, checkpoint and policy files are the same bytes.
 template <Recipe R>
@@ -50,13 +39,13 @@ void same_as_synchronous(const fs::path& root) {
   {
     Agent<D> agent(config, steps);
     PointMass env;
-    Trainer trainer(agent, env, env, run_settings(steps, root / "sync"));
+    Trainer trainer(agent, env, env, test::quiet_run(steps, root / "sync"));
     trainer.run();
   }
   {
     Agent<D> agent(config, steps);
     PointMass env;
-    Trainer trainer(agent, env, env, run_settings(steps, root / "lock_step"));
+    Trainer trainer(agent, env, env, test::quiet_run(steps, root / "lock_step"));
     trainer.run_online(OnlineConfig{}, OnlineMode::lock_step);
   }
   for (const char* file : {"metrics.csv", "config.toml", "checkpoint.bin", "policy.bin"}) {
@@ -153,7 +142,7 @@ TEST_CASE("online on threads: nothing the actor records is lost, with a learner 
   Agent<test::kLightDims> agent(test::light_config(), steps);
   online_test::TimedPointMass env;
   env.delay = std::chrono::microseconds(delay_us);
-  TrainerConfig run = online_test::run_settings(steps, root / "run");
+  TrainerConfig run = test::quiet_run(steps, root / "run");
   run.eval_episodes = 0;
   run.checkpoint_every = 0;
   Trainer trainer(agent, env, env, run);

@@ -51,6 +51,20 @@ bool ended(pid_t pid, int& code) {
   return true;
 }
 
+// After a kill of the run in `run`: counts it (and whether it fell inside a save); the
+// latest or the previous checkpoint, when there is one, loads and never goes back from
+// `last_step`. Returns whether there was one.
+bool after_kill(const fs::path& run, int& kills, int& inside_saves, std::int64_t& last_step) {
+  ++kills;
+  if (fs::exists(run / "checkpoint.bin.tmp")) ++inside_saves;
+  if (!fs::exists(run / "checkpoint.bin")) return false;
+  Agent<kDims> agent(light_config(), kSteps);
+  const RunState at = load_training_checkpoint(agent, run / "checkpoint.bin");
+  CHECK(at.step >= last_step);
+  last_step = at.step;
+  return true;
+}
+
 // Counts creations of checkpoint.bin.tmp in a folder (each save creates it anew).
 class SaveWatch {
  public:
@@ -119,16 +133,7 @@ TEST_CASE("SIGKILL at random moments and inside saves never loses the checkpoint
       break;
     }
     REQUIRE(code == -SIGKILL);
-    ++kills;
-    if (fs::exists(run / "checkpoint.bin.tmp")) ++inside_saves;
-    // The latest or the previous checkpoint is there and loads, and it never goes back.
-    if (fs::exists(run / "checkpoint.bin")) {
-      Agent<kDims> agent(light_config(), kSteps);
-      const RunState at = load_training_checkpoint(agent, run / "checkpoint.bin");
-      CHECK(at.step >= last_step);
-      last_step = at.step;
-      ++loads;
-    }
+    if (after_kill(run, kills, inside_saves, last_step)) ++loads;
   }
   // The last process runs to the end.
   if (!finished) REQUIRE(wait_for(start_training(run)) == 0);
@@ -165,14 +170,7 @@ TEST_CASE("SIGKILL of an online run, inside the learner's saves too, leaves a ch
     }
     if (code == 0) break;  // it finished before the kill
     REQUIRE(code == -SIGKILL);
-    ++kills;
-    if (fs::exists(run / "checkpoint.bin.tmp")) ++inside_saves;
-    if (fs::exists(run / "checkpoint.bin")) {
-      Agent<kDims> agent(light_config(), kSteps);
-      const RunState at = load_training_checkpoint(agent, run / "checkpoint.bin");
-      CHECK(at.step >= last_step);
-      last_step = at.step;
-    }
+    after_kill(run, kills, inside_saves, last_step);
   }
   REQUIRE(wait_for(start_training(run, true)) == 0);
   Agent<kDims> agent(light_config(), kSteps);

@@ -16,17 +16,7 @@ namespace reliability {
 inline constexpr bmpc::Dims kDims = bmpc::test::kLightDims;
 using bmpc::test::light_config;
 
-// A quiet run of `steps` steps that writes its files to `out`, without timing columns.
-inline bmpc::TrainerConfig quiet_run(long steps, const std::filesystem::path& out = {}) {
-  bmpc::TrainerConfig run;
-  run.total_steps = steps;
-  run.eval_every = 200;
-  run.eval_episodes = 2;
-  run.checkpoint_every = 100;
-  run.output_dir = out;
-  run.timing_columns = false;
-  return run;
-}
+using bmpc::test::quiet_run;
 
 inline std::filesystem::path temp_dir(const std::string& name) {
   const auto dir = std::filesystem::temp_directory_path() / ("bmpc_" + name + "_" + std::to_string(::getpid()));

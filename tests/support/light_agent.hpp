@@ -4,6 +4,7 @@
 // planning, reanalysis, evaluation, checkpoints) take seconds.
 
 #include <cstdint>
+#include <filesystem>
 
 #include "bmpc/agent.hpp"
 #include "bmpc/env/point_mass.hpp"
@@ -31,6 +32,19 @@ inline AgentConfig light_config(std::uint64_t seed = 1) {
   c.planner.num_elites = 4;
 #endif
   return c;
+}
+
+/// A quiet run of `steps` steps that writes its files to `out`, without timing columns:
+/// evaluations every 200 steps, a checkpoint every 100.
+inline TrainerConfig quiet_run(long steps, const std::filesystem::path& out = {}) {
+  TrainerConfig run;
+  run.total_steps = steps;
+  run.eval_every = 200;
+  run.eval_episodes = 2;
+  run.checkpoint_every = 100;
+  run.output_dir = out;
+  run.timing_columns = false;
+  return run;
 }
 
 /// The mean evaluation returns of a run's two policies.

@@ -69,12 +69,12 @@ class Actor {
     if (weights_.acquire()) ++snapshots_;
     const bool first = options.first_step || !have_action_;
     if (obs.allFinite()) {
+      obs_ = obs;  // s_t of the step observe() records next
       chooser_.choose(weights_.current(), *planner_, *rng_, obs, options, decision_);
       if (decision_.action.allFinite()) {
         decision_.action = decision_.action.cwiseMax(-1.0f).cwiseMin(1.0f);
         last_action_ = decision_.action;
         have_action_ = true;
-        obs_ = obs;
         return decision_;
       }
       planner_->reset();  // the failed plan left a non-finite warm start
@@ -86,7 +86,6 @@ class Actor {
     decision_.value = nan;
     decision_.iterations = 0;
     ++held_actions_;
-    if (obs.allFinite()) obs_ = obs;
     return decision_;
   }
 
@@ -126,7 +125,6 @@ class Actor {
     queue_.try_push(record_);
     ++step_;
     ++t_;
-    if (finite) obs_ = next;
   }
 
   /// Drops the episode being recorded without a step (e.g. its reset observation was not
@@ -141,6 +139,8 @@ class Actor {
 
   /// The version of the weights acted with (WeightExchange::publish's).
   std::int64_t weights_version() const noexcept { return weights_.current_version(); }
+  /// Updates the learner has published that this actor has not yet acted with.
+  long staleness() const noexcept { return static_cast<long>(weights_.published_version() - weights_.current_version()); }
   /// Snapshots taken so far.
   long snapshots() const noexcept { return snapshots_; }
   /// Actions held for a non-finite observation or action.

@@ -63,7 +63,6 @@ struct LearnerReport {
   std::atomic<std::int64_t> owed{0};              ///< updates due and not yet run
   std::atomic<std::int64_t> missed_updates{0};    ///< updates forgiven beyond max_update_debt
   std::atomic<std::int64_t> cut_episodes{0};      ///< episodes cut at a gap the full queue left
-  std::atomic<std::int64_t> published{0};         ///< the newest weight version published
   std::atomic<std::int64_t> skipped_updates{0};   ///< the agent's skipped updates
   std::atomic<std::int64_t> restored_weights{0};  ///< the agent's restores of the last good state
   std::atomic<float> value_scale{1.0f};           ///< the policy loss's running scale
@@ -200,7 +199,7 @@ class OnlineLearner {
     report_.received.fetch_add(1, std::memory_order_relaxed);
     if (record_.mark == online::Mark::drop) {
       if (recording_ && record_.episode != episode_) cut();  // the episode before lost its end
-      discard();
+      end_episode(false);
       return true;
     }
     if (!(recording_ && record_.episode == episode_ && record_.t == next_t_)) {
@@ -220,8 +219,8 @@ class OnlineLearner {
     if (update) {
       while (owed_pretraining_ + owed_training_ > 0) update_once();
     }
-    if (record_.mark == online::Mark::abort) discard();
-    else if (record_.mark == online::Mark::last) store();
+    if (record_.mark == online::Mark::abort) end_episode(false);
+    else if (record_.mark == online::Mark::last) end_episode(true);
     report();
     return true;
   }
@@ -268,30 +267,22 @@ class OnlineLearner {
   void publish() {
     since_publish_ = 0;
     weights_.publish(agent_.model(), agent_.total_updates());
-    report_.published.store(agent_.total_updates(), std::memory_order_release);
   }
 
   // The episode recorded so far is stored (a step of it was lost: its end is cut there).
   void cut() {
     report_.cut_episodes.fetch_add(1, std::memory_order_relaxed);
-    if (episode_data_.records() >= 2) store();
+    if (episode_data_.records() >= 2) end_episode(true);
     recording_ = false;
   }
 
-  // The episode ends: stored, then the weights checked (the agent's episode end).
-  void store() {
+  // The episode ends, stored (`keep`) or dropped; then the weights are checked, as at the
+  // agent's own episode ends, and restored ones are published.
+  void end_episode(bool keep) {
     const long restored = agent_.restored_weights();
-    if (recording_) agent_.observe(episode_data_);
+    if (keep && recording_) agent_.observe(episode_data_);
     else agent_.check_weights();
     recording_ = false;
-    if (agent_.restored_weights() != restored) publish();
-  }
-
-  // The episode is dropped: not stored, the weights checked.
-  void discard() {
-    const long restored = agent_.restored_weights();
-    recording_ = false;
-    agent_.check_weights();
     if (agent_.restored_weights() != restored) publish();
   }
 

@@ -29,7 +29,6 @@
 #include "bmpc/agent/metrics.hpp"
 #include "bmpc/agent/observer.hpp"
 #include "bmpc/agent/online_learner.hpp"
-#include "bmpc/agent/progress.hpp"
 #include "bmpc/agent/rollout.hpp"
 #include "bmpc/agent/trainer_config.hpp"
 #include "bmpc/core/error.hpp"
@@ -357,8 +356,7 @@ class Trainer {
       if (online_ != nullptr) {
         online_->actor.observe(res.observation, static_cast<float>(res.reward), res.terminated, s.last);
         OnlineSummary& sum = online_->summary;
-        const long stale = static_cast<long>(online_->learner.report_view().published.load(std::memory_order_relaxed) -
-                                             online_->actor.weights_version());
+        const long stale = online_->actor.staleness();
         ++sum.recorded;
         sum.mean_staleness += static_cast<double>(stale);  // a sum until the run ends
         sum.max_staleness = std::max(sum.max_staleness, stale);
