@@ -103,10 +103,15 @@ int train(const TrainOptions& o) {
                 1e-6 * static_cast<double>(train_env.period().count()), o.online_config.actor_threads, o.threads);
     std::fflush(stdout);
     const bmpc::OnlineSummary s = trainer.run_online(o.online_config, bmpc::OnlineMode::threads);
-    std::printf("online: %ld steps recorded (%ld dropped), %ld late actions; %ld updates (%ld owed, %ld missed); "
-                "weights %.1f updates stale on average, %ld at most\n",
-                s.recorded, s.dropped, train_env.late_actions(), s.updates, s.owed_updates, s.missed_updates,
-                s.mean_staleness, s.max_staleness);
+    const bmpc::DurationHistogram& loop = train_env.loop_periods();
+    std::printf("online: %ld steps recorded (%ld dropped) in %.0f s; control loop period p50 %.2f ms, p99 %.2f ms, "
+                "max %.2f ms; %ld late actions\n",
+                s.recorded, s.dropped, s.seconds, 1e3 * loop.quantile(0.5), 1e3 * loop.quantile(0.99),
+                1e3 * loop.max(), train_env.late_actions());
+    std::printf("online: %ld updates (%ld of pretraining; %ld owed, %ld missed), %.1f updates/s, update-to-data "
+                "ratio %.3f after the seed phase; weights %.1f updates stale on average, %ld at most\n",
+                s.updates, s.pretraining_updates, s.owed_updates, s.missed_updates, s.updates_per_second(),
+                s.update_to_data(), s.mean_staleness, s.max_staleness);
   } else {
     trainer.run();
   }

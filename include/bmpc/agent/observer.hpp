@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <span>
 
 #include "bmpc/agent/config.hpp"
@@ -75,6 +76,14 @@ struct EvalResult {
 };
 
 /// What every report carries: the run's position and the agent's counters.
+/// Where the learner of an online run stands (Trainer::run_online), as its report says.
+struct OnlineProgress {
+  long updates = 0;         ///< updates run, pretraining included
+  long owed_updates = 0;    ///< due and not yet run: the learner is behind by these
+  long missed_updates = 0;  ///< forgiven beyond OnlineConfig::max_update_debt
+  long dropped = 0;         ///< records the full queue refused
+};
+
 struct RunInfo {
   const RunState& state;         ///< after the event
   const TrainerConfig& config;   ///< the run's settings
@@ -84,6 +93,7 @@ struct RunInfo {
   long skipped_updates = 0;      ///< updates skipped for a non-finite loss or gradient
   long restored_weights = 0;     ///< times the last good weights were restored
   float value_scale = 1;         ///< the policy loss's running scale
+  std::optional<OnlineProgress> online;  ///< the learner's progress, in an online run
 
   /// Steps per second since this process started the run (0 before time passes).
   double steps_per_second() const noexcept {

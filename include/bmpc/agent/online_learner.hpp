@@ -60,6 +60,7 @@ struct OnlineConfig {
 struct LearnerReport {
   std::atomic<std::int64_t> received{0};          ///< records taken from the queue
   std::atomic<std::int64_t> updates{0};           ///< updates run, pretraining included
+  std::atomic<std::int64_t> pretraining_updates{0};  ///< of these, the pretraining's (this learner's)
   std::atomic<std::int64_t> owed{0};              ///< updates due and not yet run
   std::atomic<std::int64_t> missed_updates{0};    ///< updates forgiven beyond max_update_debt
   std::atomic<std::int64_t> cut_episodes{0};      ///< episodes cut at a gap the full queue left
@@ -74,6 +75,9 @@ struct OnlineSummary {
   long dropped = 0;          ///< of those, refused by the full queue
   long received = 0;         ///< records the learner took
   long updates = 0;          ///< updates the learner ran, pretraining included
+  long pretraining_updates = 0;  ///< of those, the pretraining's
+  long training_steps = 0;   ///< steps recorded after the seed phase (they make updates due)
+  double seconds = 0;        ///< the run's wall time
   long missed_updates = 0;   ///< updates forgiven beyond max_update_debt
   long owed_updates = 0;     ///< updates due and not run when the run ended
   long cut_episodes = 0;     ///< episodes cut at a gap
@@ -81,6 +85,13 @@ struct OnlineSummary {
   long snapshots = 0;        ///< weight snapshots the actor took
   double mean_staleness = 0; ///< updates published but not yet acted with, averaged over the acting steps
   long max_staleness = 0;    ///< the most of them at one step
+
+  /// The update-to-data ratio achieved: training updates per step after the seed phase.
+  double update_to_data() const noexcept {
+    return training_steps > 0 ? static_cast<double>(updates - pretraining_updates) / static_cast<double>(training_steps) : 0.0;
+  }
+  /// Updates per second of wall time, pretraining included.
+  double updates_per_second() const noexcept { return seconds > 0 ? static_cast<double>(updates) / seconds : 0.0; }
 };
 
 /// \brief Drives an Agent's learning from the actor's records. Lock-step: call
@@ -254,8 +265,12 @@ class OnlineLearner {
   void update_once() {
     const bool pretrain = owed_pretraining_ > 0;
     const UpdateInfo<float> info = agent_.update(pretrain ? UpdatePhase::pretraining : UpdatePhase::training);
-    if (pretrain) --owed_pretraining_;
-    else --owed_training_;
+    if (pretrain) {
+      --owed_pretraining_;
+      report_.pretraining_updates.fetch_add(1, std::memory_order_relaxed);
+    } else {
+      --owed_training_;
+    }
     {
       std::lock_guard lock(stats_mutex_);
       stats_.add(info);

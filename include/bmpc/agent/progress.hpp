@@ -1,7 +1,8 @@
 #pragma once
 /// \file
 /// \brief The progress line: step, recent rate, ETA, the latest training return and
-/// evaluation, printed as a TrainerObserver.
+/// evaluation, and in an online run the learner's rate and how far it is behind, printed
+/// as a TrainerObserver.
 
 #include <cmath>
 #include <cstdio>
@@ -43,7 +44,8 @@ class RecentRate {
 
 /// \brief Prints the progress line to a FILE: rewritten in place (carriage return) on a
 /// terminal every half second, otherwise a line every `interval` seconds, and once more
-/// when the run ends.
+/// when the run ends. In an online run it adds the learner's recent updates per second
+/// and the updates it owes (it is behind by these), missed and the records dropped.
 class ProgressLine : public TrainerObserver {
  public:
   /// Prints to `out` (not owned, e.g. stdout); `terminal`: rewrite one line (e.g.
@@ -84,13 +86,14 @@ class ProgressLine : public TrainerObserver {
     const double now = run.wall_seconds;
     const long step = static_cast<long>(run.state.step);
     recent_.add(now, step);
+    if (run.online) recent_updates_.add(now, run.online->updates);
     if (!force && now - last_print_ < interval_) return;
     last_print_ = now;
     // The recent rate; in the seed phase (random actions, fast) the ETA is unknown.
     const double r = recent_.rate();
     const long total = run.config.total_steps;
     const double eta = r > 0 && step > run.seed_steps ? static_cast<double>(total - step) / r : -1.0;
-    char line[256];
+    char line[384];
     int n = std::snprintf(line, sizeof(line), "step %ld/%ld (%.1f%%) | %.1f steps/s | ETA %s | episode %ld", step,
                           total, 100.0 * static_cast<double>(step) / static_cast<double>(total), r,
                           duration(eta).c_str(), static_cast<long>(run.state.episode));
@@ -101,6 +104,17 @@ class ProgressLine : public TrainerObserver {
       n += std::snprintf(line + n, sizeof(line) - static_cast<std::size_t>(n), " | eval mpc %.1f policy %.1f",
                          eval_mpc_, eval_policy_);
     }
+    if (run.online && n > 0 && n < static_cast<int>(sizeof(line))) {
+      const OnlineProgress& o = *run.online;
+      n += std::snprintf(line + n, sizeof(line) - static_cast<std::size_t>(n), " | learner %.1f updates/s, %ld owed",
+                         recent_updates_.rate(), o.owed_updates);
+      if (o.missed_updates > 0 && n > 0 && n < static_cast<int>(sizeof(line))) {
+        n += std::snprintf(line + n, sizeof(line) - static_cast<std::size_t>(n), ", %ld missed", o.missed_updates);
+      }
+      if (o.dropped > 0 && n > 0 && n < static_cast<int>(sizeof(line))) {
+        n += std::snprintf(line + n, sizeof(line) - static_cast<std::size_t>(n), ", %ld records dropped", o.dropped);
+      }
+    }
     if (terminal_) std::fprintf(out_, "\r%-120s", line);
     else std::fprintf(out_, "%s\n", line);
     std::fflush(out_);
@@ -110,7 +124,7 @@ class ProgressLine : public TrainerObserver {
   bool terminal_;
   double interval_;
   double last_print_ = -1e9;
-  RecentRate recent_;
+  RecentRate recent_, recent_updates_;
   double last_return_ = 0, eval_mpc_ = 0, eval_policy_ = 0;
   bool have_return_ = false, have_eval_ = false;
 };

@@ -189,8 +189,9 @@ class Trainer {
     }
     OnlineLearner<D> learner(agent_, queue, weights, online);
     std::jthread thread;
-    Online parts{*actor, learner, threads ? &thread : nullptr, {}};
+    Online parts{*actor, learner, queue, threads ? &thread : nullptr, {}};
     online_ = &parts;
+    const auto began = Clock::now();
     if (threads) thread = std::jthread([&](std::stop_token stop) { learner.run(stop); });
     try {
       run();
@@ -203,7 +204,9 @@ class Trainer {
     const LearnerReport& r = learner.report_view();
     out.dropped = static_cast<long>(queue.dropped());
     out.received = static_cast<long>(r.received.load());
+    out.seconds = std::chrono::duration<double>(Clock::now() - began).count();
     out.updates = static_cast<long>(r.updates.load()) - updates_before;
+    out.pretraining_updates = static_cast<long>(r.pretraining_updates.load());
     out.missed_updates = static_cast<long>(r.missed_updates.load());
     out.owed_updates = static_cast<long>(r.owed.load());
     out.cut_episodes = static_cast<long>(r.cut_episodes.load());
@@ -279,6 +282,10 @@ class Trainer {
       out.skipped_updates = static_cast<long>(r.skipped_updates.load(std::memory_order_relaxed));
       out.restored_weights = static_cast<long>(r.restored_weights.load(std::memory_order_relaxed));
       out.value_scale = r.value_scale.load(std::memory_order_relaxed);
+      out.online = OnlineProgress{.updates = static_cast<long>(r.updates.load(std::memory_order_relaxed)),
+                                  .owed_updates = static_cast<long>(r.owed.load(std::memory_order_relaxed)),
+                                  .missed_updates = static_cast<long>(r.missed_updates.load(std::memory_order_relaxed)),
+                                  .dropped = static_cast<long>(online_->queue.dropped())};
     } else {
       out.skipped_updates = agent_.skipped_updates();
       out.restored_weights = agent_.restored_weights();
@@ -358,6 +365,7 @@ class Trainer {
         OnlineSummary& sum = online_->summary;
         const long stale = online_->actor.staleness();
         ++sum.recorded;
+        if (state_.step > seed_steps) ++sum.training_steps;
         sum.mean_staleness += static_cast<double>(stale);  // a sum until the run ends
         sum.max_staleness = std::max(sum.max_staleness, stale);
         if (online_->thread == nullptr) online_->learner.process();
@@ -452,6 +460,7 @@ class Trainer {
   struct Online {
     Actor<D>& actor;
     OnlineLearner<D>& learner;
+    const online::TransitionQueue<D>& queue;
     std::jthread* thread;  // the learner's, until it stops; nullptr in lock-step
     OnlineSummary summary;
   };

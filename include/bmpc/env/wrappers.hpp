@@ -11,6 +11,7 @@
 
 #include "bmpc/core/error.hpp"
 #include "bmpc/env/environment.hpp"
+#include "bmpc/math/statistics.hpp"
 
 namespace bmpc {
 
@@ -100,7 +101,9 @@ class TimeLimit {
 /// latest action that arrived in it; when the period ends before a new action arrives,
 /// it ran on the previous action, held (late_actions() counts these periods). step()
 /// returns at the next tick with the observation there and the rewards of every period
-/// since the last step. A period of 0 runs the inner environment as it is, unpaced.
+/// since the last step. loop_periods() holds the control loop's periods: the times
+/// between the arrivals of two actions of an episode. A period of 0 runs the inner
+/// environment as it is, unpaced.
 /// \tparam E the wrapped Environment; one of its steps is one control period
 template <Environment E>
 class RealTime {
@@ -129,6 +132,7 @@ class RealTime {
     Observation<obs_dim> obs = env_.reset(seed);
     held_.setZero();
     tick_ = now_();
+    have_arrival_ = false;
     return obs;
   }
 
@@ -136,6 +140,10 @@ class RealTime {
   /// the next tick.
   StepResult<obs_dim> step(const ActionVector<action_dim>& action) {
     if (period_.count() == 0) return env_.step(action);
+    const Clock::time_point arrival = now_();
+    if (have_arrival_) loop_periods_.add(std::chrono::duration<double>(arrival - last_arrival_).count());
+    last_arrival_ = arrival;
+    have_arrival_ = true;
     StepResult<obs_dim> out;
     double total = 0.0;
     // Periods that ended before the action arrived ran on the held one.
@@ -159,6 +167,9 @@ class RealTime {
 
   /// Control periods that ran on a held action because the new one was late.
   long late_actions() const noexcept { return late_; }
+  /// The control loop's periods in seconds: the time from one action's arrival to the
+  /// next one's within an episode (one control period while the actions are on time).
+  const DurationHistogram& loop_periods() const noexcept { return loop_periods_; }
   /// The control period (0: unpaced).
   std::chrono::nanoseconds period() const noexcept { return period_; }
   /// The wrapped environment.
@@ -172,8 +183,10 @@ class RealTime {
   Now now_ = [] { return Clock::now(); };
   SleepUntil sleep_until_ = [](Clock::time_point t) { std::this_thread::sleep_until(t); };
   ActionVector<action_dim> held_ = ActionVector<action_dim>::Zero();
-  Clock::time_point tick_{};
+  Clock::time_point tick_{}, last_arrival_{};
+  bool have_arrival_ = false;
   long late_ = 0;
+  DurationHistogram loop_periods_;
 };
 
 }  // namespace bmpc

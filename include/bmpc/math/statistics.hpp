@@ -1,9 +1,13 @@
 #pragma once
 /// \file
 /// \brief Summaries of repeated measurements (evaluation returns, seeds): mean, sample
-/// standard deviation and the 95 % confidence interval of the mean (Student's t).
+/// standard deviation and the 95 % confidence interval of the mean (Student's t); and
+/// the quantiles of many durations in fixed memory (DurationHistogram).
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <span>
 
 namespace bmpc {
@@ -53,5 +57,57 @@ inline Summary summarize(std::span<const double> values) {
   s.ci_high = s.mean + half;
   return s;
 }
+
+/// \brief Quantiles of durations (e.g. a control loop's periods) in fixed memory: buckets
+/// 1 % wide on a log scale from 1 µs to about 1000 s, so that a quantile is within 1 %
+/// (above) of the exact one; the count, mean, minimum and maximum are exact. add() does
+/// not allocate, so a real-time loop may call it.
+class DurationHistogram {
+ public:
+  /// Adds one duration in seconds (below 1 µs counts in the first bucket, above the last
+  /// in the last; a non-finite or negative one is ignored).
+  void add(double seconds) noexcept {
+    if (!(seconds >= 0.0) || !std::isfinite(seconds)) return;
+    ++counts_[bucket(seconds)];
+    ++n_;
+    sum_ += seconds;
+    min_ = n_ == 1 ? seconds : std::min(min_, seconds);
+    max_ = std::max(max_, seconds);
+  }
+  /// Durations added.
+  std::int64_t count() const noexcept { return n_; }
+  /// Their mean (0 when none).
+  double mean() const noexcept { return n_ > 0 ? sum_ / static_cast<double>(n_) : 0.0; }
+  /// The shortest (0 when none).
+  double min() const noexcept { return min_; }
+  /// The longest (0 when none).
+  double max() const noexcept { return max_; }
+  /// The `q` quantile (q in [0, 1]): the upper edge of the bucket that holds it, capped by
+  /// the maximum; 0 when none.
+  double quantile(double q) const noexcept {
+    if (n_ == 0) return 0.0;
+    const auto rank = static_cast<std::int64_t>(std::ceil(std::clamp(q, 0.0, 1.0) * static_cast<double>(n_)));
+    std::int64_t seen = 0;
+    for (int b = 0; b < kBuckets; ++b) {
+      seen += counts_[static_cast<std::size_t>(b)];
+      if (seen >= std::max<std::int64_t>(rank, 1)) return std::clamp(kMin * std::pow(kRatio, b + 1), min_, max_);
+    }
+    return max_;
+  }
+
+ private:
+  static constexpr double kMin = 1e-6, kRatio = 1.01;
+  static constexpr int kBuckets = 2100;  // 1.01^2100 · 1 µs ≈ 1200 s
+
+  static int bucket(double seconds) noexcept {
+    if (seconds <= kMin) return 0;
+    const double b = std::floor(std::log(seconds / kMin) / std::log(kRatio));
+    return static_cast<int>(std::min(b, static_cast<double>(kBuckets - 1)));
+  }
+
+  std::array<std::int64_t, kBuckets> counts_{};
+  std::int64_t n_ = 0;
+  double sum_ = 0, min_ = 0, max_ = 0;
+};
 
 }  // namespace bmpc
