@@ -34,6 +34,10 @@ endif()
 # The point-mass example's sizes, shared with the deploy example.
 target_include_directories(bmpc_point_mass PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 
+add_executable(bmpc_online online/main.cpp)
+target_include_directories(bmpc_online PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(bmpc_online PRIVATE bmpc_example_cli bmpc::bmpc bmpc_build_options Threads::Threads)
+
 add_executable(bmpc_deploy deploy/main.cpp)
 target_include_directories(bmpc_deploy PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bmpc_deploy PRIVATE bmpc_example_cli bmpc::bmpc bmpc_build_options Threads::Threads)
@@ -48,6 +52,10 @@ if(BMPC_BUILD_TESTS)
   add_test(NAME "example: deploy" COMMAND bmpc_deploy --policy-steps 500 --planner-steps 20 --threads 1 --episodes 1)
   set_tests_properties("example: deploy" PROPERTIES PASS_REGULAR_EXPRESSION
     "network policy .*median.*MPC planner, full .*median.*MPC planner, [0-9.]+ ms .*MPPI iterations mean.*returns over 1 episodes")
+  # 700 steps at 4 ms: the seed phase, the pretraining and 200 steps of learning beside the actor.
+  add_test(NAME "example: online" COMMAND bmpc_online --steps 700 --period-ms 4 --out ${CMAKE_CURRENT_BINARY_DIR}/online_test)
+  set_tests_properties("example: online" PROPERTIES PASS_REGULAR_EXPRESSION
+    "control loop: period p50 [0-9.]+ ms.*learner: [0-9]+ updates.*update-to-data ratio [0-9.]+.*final evaluation")
   add_test(NAME "example: hand_model" COMMAND bmpc_hand_model --steps 60)
   set_tests_properties("example: hand_model" PROPERTIES PASS_REGULAR_EXPRESSION "discounted cost: MPPI [0-9.]+, clipped LQR")
   add_test(NAME "example: custom_env" COMMAND bmpc_custom_env --steps 600 --light --out ${CMAKE_CURRENT_BINARY_DIR}/custom_env_test)
