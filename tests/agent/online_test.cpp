@@ -1,14 +1,16 @@
 // Online learning (docs/online.md): the actor and the learner parts driven in lock-step
 // are the synchronous Trainer to the byte; on threads they lose nothing the actor
 // records, whether the learner is much slower or much faster than the actor; the
-// queue and the weight exchange hand over whole records and whole snapshots. The cases
-// tagged [threads] also run under ThreadSanitizer (online_tsan_tests).
+// queue and the weight exchange hand over whole records and whole snapshots; the actor
+// acts on while the learner is stalled; a stop request ends a run within one control
+// period. The cases tagged [threads] also run under ThreadSanitizer (online_tsan_tests).
 
 #include <catch2/catch.hpp>
 
 #include <atomic>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -48,13 +50,17 @@ void same_as_synchronous(const fs::path& root) {
     Trainer trainer(agent, env, env, test::quiet_run(steps, root / "lock_step"));
     trainer.run_online(OnlineConfig{}, OnlineMode::lock_step);
   }
-  for (const char* file : {"metrics.csv", "config.toml", "checkpoint.bin", "policy.bin"}) {
+  for (const char* file : {"metrics.csv", "checkpoint.bin", "policy.bin"}) {
     INFO(file);
     const std::string sync = file_text(root / "sync" / file);
     CHECK(!sync.empty());
     const bool same = sync == file_text(root / "lock_step" / file);
     CHECK(same);
   }
+  // config.toml: the synchronous run's, then the online settings.
+  const std::string sync = file_text(root / "sync" / "config.toml");
+  const std::string online = file_text(root / "lock_step" / "config.toml");
+  CHECK(online.starts_with(sync + "\n[online]\nupdate_ratio = 1.0\n"));
 }
 
 // A point mass whose steps take `delay` of wall time, like a robot's control period.
@@ -63,6 +69,20 @@ struct TimedPointMass : PointMass {
   StepResult<4> step(const ActionVector<2>& a) {
     if (delay.count() > 0) std::this_thread::sleep_for(delay);
     return PointMass::step(a);
+  }
+};
+
+// A robot at a 2 ms control period that counts the actions which begin after `stop`
+// is set.
+struct StoppedRobot {
+  static constexpr int obs_dim = 4, action_dim = 2;
+  RealTime<PointMass> robot{PointMass{}, std::chrono::milliseconds(2)};
+  const std::atomic<bool>* stop = nullptr;
+  long actions_after_stop = 0;
+  Observation<4> reset(std::uint64_t seed) { return robot.reset(seed); }
+  StepResult<4> step(const ActionVector<2>& a) {
+    if (stop->load()) ++actions_after_stop;
+    return robot.step(a);
   }
 };
 
@@ -173,4 +193,91 @@ TEST_CASE("online on threads: nothing the actor records is lost, with a learner 
   CHECK(sum.updates + sum.owed_updates + sum.missed_updates == 120 + static_cast<long>(ratio * (steps - 121) + 1e-9));
   if (queue > steps) CHECK(sum.dropped == 0);  // a queue that cannot fill loses nothing
   fs::remove_all(root);
+}
+
+TEST_CASE("a stop request ends an online run within one control period, with a checkpoint that resumes", "[online][threads]") {
+  const fs::path root = fs::temp_directory_path() / ("bmpc_online_stop_" + std::to_string(::getpid()));
+  fs::remove_all(root);
+  constexpr long steps = 3000;  // 6 s at 2 ms: the request comes long before
+  std::atomic<bool> stop{false};
+  RunState at;
+  {
+    Agent<test::kLightDims> agent(test::light_config(), steps);
+    online_test::StoppedRobot env;
+    env.stop = &stop;
+    TrainerConfig run = test::quiet_run(steps, root);
+    run.eval_episodes = 0;
+    Trainer trainer(agent, env, env, run);
+    StopFlag flag(stop);
+    trainer.add_observer(flag);
+    // The request comes from another thread at a moment of its own: after the seed
+    // phase (120 steps, 0.24 s), at some point of a period and of an episode.
+    std::jthread person([&] {
+      std::this_thread::sleep_for(std::chrono::microseconds(600'000 + 137 * (::getpid() % 100)));
+      stop = true;
+    });
+    const OnlineSummary sum = trainer.run_online(OnlineConfig{}, OnlineMode::threads);
+    person.join();
+    at = trainer.state();
+    INFO("stopped at step " << at.step);
+    CHECK(at.step < steps);
+    CHECK(env.actions_after_stop <= 1);  // the action of the period the request came in, at most
+    CHECK(sum.cut_episodes == 0);        // the stopped episode ends at its last step, stored whole
+    CHECK(sum.dropped == 0);
+  }
+  // The checkpoint holds every step up to the stop; the run continues from it.
+  Agent<test::kLightDims> resumed(test::light_config(), steps);
+  PointMass env;
+  TrainerConfig run = test::quiet_run(steps, root);
+  run.eval_episodes = 0;
+  run.stop_at = at.step + 1;  // one more episode
+  Trainer trainer(resumed, env, env, run);
+  trainer.resume(root / "checkpoint.bin");
+  const auto& buffer = resumed.buffer();
+  CHECK(static_cast<long>(buffer.size() - buffer.num_episodes()) == at.step);
+  trainer.run_online(OnlineConfig{}, OnlineMode::lock_step);
+  CHECK(trainer.state().step > at.step);
+  CHECK(trainer.state().episode == at.episode + 1);
+  fs::remove_all(root);
+}
+
+TEST_CASE("the actor acts on, without waiting, while the learner is stalled", "[online][threads]") {
+  constexpr Dims D = test::kLightDims;
+  Agent<D> agent(test::light_config(), 1000);
+  online::TransitionQueue<D> queue(64);
+  online::WeightExchange<Agent<D>::Model> weights(agent.model());
+  ThreadPool actor_pool(1);
+  Actor<D> actor(agent, weights, queue, actor_pool);
+  OnlineLearner<D> learner(agent, queue, weights, OnlineConfig{});
+  // The learner thread is held before its loop for as long as the actor acts.
+  std::mutex stall;
+  std::unique_lock hold(stall);
+  std::jthread thread([&](std::stop_token stop) {
+    const std::lock_guard stalled(stall);
+    learner.run(stop);
+  });
+  PointMass env;
+  Observation<4> obs = env.reset(1);
+  actor.begin_episode(obs, 0);
+  constexpr long steps = 300;
+  for (long step = 0; step < steps; ++step) {
+    const auto& d = actor.act(obs, {.policy = ActingPolicy::planner, .first_step = step % 50 == 0});
+    REQUIRE(d.action.allFinite());
+    const StepResult<4> r = env.step(d.action);
+    const bool last = (step + 1) % 50 == 0;
+    actor.observe(r.observation, static_cast<float>(r.reward), false, last);
+    obs = r.observation;
+    if (last) {
+      obs = env.reset(static_cast<std::uint64_t>(step));
+      actor.begin_episode(obs, step + 1);
+    }
+  }
+  CHECK(queue.dropped() == steps - 64);  // the full queue refused the rest, counted
+  hold.unlock();                         // the learner goes on and takes what the queue kept
+  for (int i = 0; i < 10000 && queue.popped() < 64; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  thread.request_stop();
+  thread.join();
+  learner.rethrow_failure();
+  CHECK(learner.report_view().received.load() == 64);
+  CHECK(actor.held_actions() == 0);
 }

@@ -58,7 +58,7 @@ TEST_CASE("action repeat sums rewards and stops when the episode ends", "[env]")
   CHECK_THROWS_AS(ActionRepeat<Counter>(Counter{}, 0), ConfigError);
 }
 
-TEST_CASE("real time: a period per tick, the held action when the new one is late, counted", "[env]") {
+TEST_CASE("real time: a period per tick, the held action when the new one is late, counted, the loop's periods kept", "[env]") {
   using namespace std::chrono;
   struct Recorder : Counter {
     std::vector<float> applied;
@@ -90,6 +90,13 @@ TEST_CASE("real time: a period per tick, the held action when the new one is lat
   CHECK(r.terminated);
   CHECK(env.inner().applied.back() == 2.0f);
   CHECK(env.late_actions() == 3);
+  // The control loop's periods: the actions arrived at 3, 35 and 55 ms.
+  CHECK(env.loop_periods().count() == 2);
+  CHECK(env.loop_periods().min() == Approx(0.020));
+  CHECK(env.loop_periods().max() == Approx(0.032));
+  env.reset(1);  // a new episode's first action starts no period
+  env.step(at(0));
+  CHECK(env.loop_periods().count() == 2);
   // Unpaced (period 0): the inner environment as it is.
   RealTime<Counter> unpaced(Counter{}, nanoseconds(0));
   unpaced.reset(0);

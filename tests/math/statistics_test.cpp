@@ -1,7 +1,9 @@
-// Summaries with a 95 % confidence interval: Student's t quantiles and the interval.
+// Summaries with a 95 % confidence interval: Student's t quantiles and the interval;
+// the duration histogram's quantiles.
 
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -39,4 +41,37 @@ TEST_CASE("a summary's mean, sample standard deviation and 95 % interval", "[mat
   CHECK(one.ci_low == 42.0);
   CHECK(one.ci_high == 42.0);
   CHECK(std::isnan(summarize(std::vector<double>{}).mean));
+}
+
+TEST_CASE("the duration histogram's quantiles are within 1 % above the exact ones", "[math]") {
+  DurationHistogram h;
+  CHECK(h.count() == 0);
+  CHECK(h.quantile(0.5) == 0.0);
+  // 10,000 periods around 20 ms with a tail to 80 ms, in an order of their own.
+  std::vector<double> v;
+  for (int i = 0; i < 10000; ++i) v.push_back(0.02 + 1e-6 * ((i * 7919) % 10000) + (i % 500 == 0 ? 0.06 : 0.0));
+  double sum = 0;
+  for (double x : v) {
+    h.add(x);
+    sum += x;
+  }
+  h.add(std::nan(""));  // ignored
+  h.add(-1.0);
+  CHECK(h.count() == 10000);
+  CHECK(h.mean() == Approx(sum / 10000).epsilon(1e-12));
+  std::sort(v.begin(), v.end());
+  CHECK(h.min() == v.front());
+  CHECK(h.max() == v.back());
+  for (double q : {0.01, 0.5, 0.9, 0.99, 0.999, 1.0}) {
+    INFO("q " << q);
+    const double exact = v[static_cast<std::size_t>(std::ceil(q * 10000)) - 1];
+    CHECK(h.quantile(q) >= exact * (1 - 1e-12));  // a bucket's edge, up to rounding
+    CHECK(h.quantile(q) <= exact * 1.01 * (1 + 1e-12));
+  }
+  // Beyond the buckets' range: the first and last hold them; the extremes stay exact.
+  DurationHistogram wide;
+  wide.add(1e-9);
+  wide.add(5000.0);
+  CHECK(wide.quantile(0.5) == Approx(1.01e-6));
+  CHECK(wide.quantile(1.0) == 5000.0);
 }

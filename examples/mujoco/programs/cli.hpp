@@ -135,6 +135,9 @@ inline void add_train_options(CLI::App& app, TrainOptions& o, bool& list) {
       ->capture_default_str()->check(CLI::Range(1e-3, 1000.0))->group("online");
   app.add_option("--publish-every", o.online_config.publish_every, "--online: updates between weight snapshots for the actor")
       ->capture_default_str()->check(kPositive)->group("online");
+  app.add_option("--plan-budget-ms", o.online_config.plan_budget_ms,
+                 "--online: the time budget of the actor's plans (fewer MPPI iterations when they would run past it; 0: none)")
+      ->capture_default_str()->check(CLI::Range(0.0, 1e6))->group("online");
   app.add_option("--actor-threads", o.online_config.actor_threads,
                  "--online: the actor's planner threads (--threads are the learner's)")
       ->capture_default_str()->check(CLI::Range(1, 256))->group("online");

@@ -99,8 +99,11 @@ int train(const TrainOptions& o) {
   }
   stop_on_signals();
   if (o.online) {
-    std::printf("online: control period %.1f ms in wall-clock time; the actor plans on %d thread(s), the learner updates on %d\n",
-                1e-6 * static_cast<double>(train_env.period().count()), o.online_config.actor_threads, o.threads);
+    char budget[64] = "";
+    if (o.online_config.plan_budget_ms > 0) std::snprintf(budget, sizeof(budget), " within %.1f ms a plan", o.online_config.plan_budget_ms);
+    std::printf("online: control period %.1f ms in wall-clock time; the actor plans on %d thread(s)%s, the learner "
+                "updates on %d\n",
+                1e-6 * static_cast<double>(train_env.period().count()), o.online_config.actor_threads, budget, o.threads);
     std::fflush(stdout);
     const bmpc::OnlineSummary s = trainer.run_online(o.online_config, bmpc::OnlineMode::threads);
     const bmpc::DurationHistogram& loop = train_env.loop_periods();

@@ -1,6 +1,7 @@
 #pragma once
-// SIGINT and SIGTERM end a training run at the next episode end with a checkpoint
-// (resume it with --resume); a second signal ends the process at once.
+// SIGINT and SIGTERM end a training run with a checkpoint (resume it with --resume): at
+// the next episode end, or online (--online) at the step in progress; a second signal
+// ends the process at once.
 
 #include <atomic>
 #include <csignal>
@@ -14,7 +15,8 @@ inline volatile std::sig_atomic_t stop_signal = 0;
 inline void on_stop_signal(int signal) {
   stop_signal = signal;
   stop_requested.store(true);
-  constexpr char message[] = "\nstopping at the end of this episode with a checkpoint (signal again to end at once)\n";
+  constexpr char message[] =
+      "\nstopping with a checkpoint at the end of this episode (online: of this step); signal again to end at once\n";
   [[maybe_unused]] const auto written = ::write(STDERR_FILENO, message, sizeof(message) - 1);
 }
 

@@ -45,6 +45,21 @@ struct OnlineConfig {
   long max_update_debt = 1000;
   /// Threads of the actor's planner (the learner runs on the agent's pool).
   int actor_threads = 1;
+  /// The time budget of the actor's training plans in milliseconds (PlanOptions::budget:
+  /// MPPI stops its iterations before one would end past it; at least one runs), so that
+  /// an action is ready within the control period; 0: every iteration.
+  double plan_budget_ms = 0.0;
+
+  /// Calls v.field(name, member, help) for each setting (config.toml's [online]).
+  template <typename V>
+  void visit_fields(V&& v) {
+    v.field("update_ratio", update_ratio, "updates per environment step after the seed phase");
+    v.field("publish_every", publish_every, "updates between two weight snapshots for the actor");
+    v.field("queue_capacity", queue_capacity, "records the queue holds (when full, the newest is dropped)");
+    v.field("max_update_debt", max_update_debt, "updates the learner may owe before more are forgiven (0: no limit)");
+    v.field("actor_threads", actor_threads, "threads of the actor's planner");
+    v.field("plan_budget_ms", plan_budget_ms, "time budget of the actor's training plans in ms (0: none)");
+  }
 
   /// Throws ConfigError naming the first out-of-range value.
   void validate() const {
@@ -53,6 +68,7 @@ struct OnlineConfig {
     if (queue_capacity < 1) throw ConfigError("OnlineConfig: queue_capacity must be at least 1");
     if (max_update_debt < 0) throw ConfigError("OnlineConfig: max_update_debt must be >= 0");
     if (actor_threads < 1) throw ConfigError("OnlineConfig: actor_threads must be at least 1");
+    if (!(plan_budget_ms >= 0.0 && plan_budget_ms <= 1e6)) throw ConfigError("OnlineConfig: plan_budget_ms must be in [0, 1e6]");
   }
 };
 

@@ -35,6 +35,7 @@ struct EpisodeOutcome {
   const char* bad = nullptr;  ///< what was not finite, or nullptr: the episode is complete
   long bad_at = 0;            ///< with `bad`: the steps taken before the one that produced it
   bool terminated = false;    ///< it ended in a terminal state
+  bool stopped = false;       ///< a stop request ended it (at its last step)
 };
 
 /// What is not finite in a step's result ("observation", "reward"), or nullptr. The
@@ -45,6 +46,12 @@ const char* non_finite(const Result& result) {
   if (!std::isfinite(static_cast<float>(result.reward))) return "reward";
   return nullptr;
 }
+
+/// A stop request that never comes.
+struct NeverStop {
+  /// False.
+  constexpr bool operator()() const noexcept { return false; }
+};
 
 /// A callback that does nothing with a step.
 struct IgnoreSteps {
@@ -58,10 +65,12 @@ struct IgnoreSteps {
 /// none, "action (for a finite observation)"); `on_step(RolloutStep)` sees the reset and
 /// every step. The episode ends when the environment terminates or truncates it, at
 /// `max_steps` (the time limit: an environment that never ends an episode cannot hang
-/// the loop), or at the first non-finite observation, reward or action, which the
-/// outcome names.
-template <typename Env, typename Act, typename OnStep = IgnoreSteps>
-EpisodeOutcome run_episode(Env& env, std::uint64_t seed, long max_steps, Act&& act, OnStep&& on_step = {}) {
+/// the loop), at the first non-finite observation, reward or action, which the outcome
+/// names, or when `stop()` is true after a step: that step is the last (`stopped`), so
+/// that no action follows a request made while it ran.
+template <typename Env, typename Act, typename OnStep = IgnoreSteps, typename Stop = NeverStop>
+EpisodeOutcome run_episode(Env& env, std::uint64_t seed, long max_steps, Act&& act, OnStep&& on_step = {},
+                           Stop&& stop = {}) {
   using Obs = Observation<Env::obs_dim>;
   using Result = std::remove_cvref_t<decltype(env.step(std::declval<const ActionVector<Env::action_dim>&>()))>;
   using Step = RolloutStep<Obs, Result>;
@@ -86,6 +95,7 @@ EpisodeOutcome run_episode(Env& env, std::uint64_t seed, long max_steps, Act&& a
       obs = result.observation;
       out.terminated = result.terminated;
       done = result.terminated || result.truncated || out.steps >= max_steps;
+      if (!done && stop()) done = out.stopped = true;
     } else {
       out.bad = bad;
       out.bad_at = out.steps - 1;

@@ -83,10 +83,13 @@ class Trainer {
   std::filesystem::path config_path() const { return config_.output_dir / "config.toml"; }
 
   /// The run's effective configuration as TOML: the agent's under [agent], the
-  /// trainer's under [trainer] (the settings of one process excluded).
+  /// trainer's under [trainer] (the settings of one process excluded) and, while
+  /// run_online runs, its settings under [online].
   std::string config_text() const {
-    return "# The effective configuration of this run.\n[agent]\n" + io::config_to_text(agent_.config()) +
-           "\n[trainer]\n" + io::config_to_text(config_);
+    std::string text = "# The effective configuration of this run.\n[agent]\n" + io::config_to_text(agent_.config()) +
+                       "\n[trainer]\n" + io::config_to_text(config_);
+    if (online_ != nullptr) text += "\n[online]\n" + io::config_to_text(online_->config);
+    return text;
   }
 
   /// Adds an observer (not owned; it must outlive the run), e.g. a ProgressLine or a
@@ -170,7 +173,10 @@ class Trainer {
   /// the learner on a thread of its own (on the agent's pool) while the actor acts here
   /// (on a pool of `online.actor_threads`), neither waiting for the other; evaluations
   /// use the actor's snapshot, checkpoints are written by the learner, and observers'
-  /// on_update is not called. One process only. Returns what the parts did.
+  /// on_update is not called. A stop request (an observer's should_stop, as a StopFlag's)
+  /// ends the episode at the step in progress, as on a robot: no action follows the
+  /// control period it came in; the learner then finishes its update and the final
+  /// checkpoint is written. One process only. Returns what the parts did.
   OnlineSummary run_online(const OnlineConfig& online, OnlineMode mode) {
     online.validate();
     if (group_.ranks() > 1) throw ConfigError("Trainer::run_online: online learning runs on one process");
@@ -189,7 +195,9 @@ class Trainer {
     }
     OnlineLearner<D> learner(agent_, queue, weights, online);
     std::jthread thread;
-    Online parts{*actor, learner, queue, threads ? &thread : nullptr, {}};
+    const auto budget = std::chrono::duration_cast<std::chrono::nanoseconds>(
+        std::chrono::duration<double, std::milli>(online.plan_budget_ms));
+    Online parts{online, budget, *actor, learner, queue, threads ? &thread : nullptr, {}};
     online_ = &parts;
     const auto began = Clock::now();
     if (threads) thread = std::jthread([&](std::stop_token stop) { learner.run(stop); });
@@ -264,10 +272,16 @@ class Trainer {
   // Whether the run stops at this episode end (stop_at reached or an observer asks, as a
   // StopFlag does), as the processes agree.
   bool stopping() {
-    bool stop = config_.stop_at >= 0 && state_.step >= config_.stop_at;
+    const bool at = config_.stop_at >= 0 && state_.step >= config_.stop_at;
+    return group_.agree_stop(asked_to_stop() || at);
+  }
+
+  // Whether an observer asks the run to stop (every observer is asked).
+  bool asked_to_stop() {
+    bool stop = false;
     const RunInfo now = info();
     for (TrainerObserver* o : observers_) stop = o->should_stop(now) || stop;
-    return group_.agree_stop(stop);
+    return stop;
   }
 
   // What every report carries.
@@ -330,7 +344,8 @@ class Trainer {
     const std::int64_t start = state_.step;
     const auto act = [&](const typename AgentType::Obs& obs, bool first) -> const Action* {
       const bool random = state_.step <= seed_steps;
-      const ActOptions options{.policy = random ? ActingPolicy::random : ActingPolicy::planner, .first_step = first};
+      ActOptions options{.policy = random ? ActingPolicy::random : ActingPolicy::planner, .first_step = first};
+      if (online_ != nullptr) options.budget = online_->plan_budget;
       const auto t0 = Clock::now();
       const Action* action = nullptr;
       if (online_ != nullptr) {
@@ -386,8 +401,11 @@ class Trainer {
       ++state_.step;
       if (s.bad == nullptr) notify([&](TrainerObserver& o) { o.on_step(info()); });
     };
+    // Online, as on a robot, a stop request ends the episode at the step in progress; the
+    // synchronous trainer stops at the episode's end.
+    const auto stop_now = [&] { return online_ != nullptr && asked_to_stop(); };
     const EpisodeOutcome out = bmpc::run_episode(env_, config_.env_seed + static_cast<std::uint64_t>(state_.episode),
-                                                 agent_.config().episode_length, act, on_step);
+                                                 agent_.config().episode_length, act, on_step, stop_now);
     if (online_ != nullptr) {  // the losses are the learner's, the plans the actor's
       EpisodeStats learned = online_->learner.take_stats();
       learned.plan_seconds = stats.plan_seconds;
@@ -458,6 +476,8 @@ class Trainer {
   std::vector<TrainerObserver*> observers_;
   // The online parts while run_online runs.
   struct Online {
+    const OnlineConfig& config;
+    std::chrono::nanoseconds plan_budget;  // of the actor's training plans
     Actor<D>& actor;
     OnlineLearner<D>& learner;
     const online::TransitionQueue<D>& queue;

@@ -82,15 +82,16 @@ class DurationHistogram {
   double min() const noexcept { return min_; }
   /// The longest (0 when none).
   double max() const noexcept { return max_; }
-  /// The `q` quantile (q in [0, 1]): the upper edge of the bucket that holds it, capped by
-  /// the maximum; 0 when none.
+  /// The `q` quantile (q in [0, 1]): the upper edge of the bucket that holds it, within
+  /// the minimum and the maximum (the maximum in the last bucket); 0 when none.
   double quantile(double q) const noexcept {
     if (n_ == 0) return 0.0;
     const auto rank = static_cast<std::int64_t>(std::ceil(std::clamp(q, 0.0, 1.0) * static_cast<double>(n_)));
     std::int64_t seen = 0;
     for (int b = 0; b < kBuckets; ++b) {
       seen += counts_[static_cast<std::size_t>(b)];
-      if (seen >= std::max<std::int64_t>(rank, 1)) return std::clamp(kMin * std::pow(kRatio, b + 1), min_, max_);
+      if (seen < std::max<std::int64_t>(rank, 1)) continue;
+      return b == kBuckets - 1 ? max_ : std::clamp(kMin * std::pow(kRatio, b + 1), min_, max_);
     }
     return max_;
   }
