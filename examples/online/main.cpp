@@ -30,7 +30,8 @@ std::atomic<Clock::rep> requested_at{0};
 static_assert(std::atomic<bool>::is_always_lock_free && std::atomic<Clock::rep>::is_always_lock_free);
 
 void on_signal(int) {
-  requested_at.store(Clock::now().time_since_epoch().count());
+  Clock::rep none = 0;  // the first request's time is kept
+  requested_at.compare_exchange_strong(none, Clock::now().time_since_epoch().count());
   stop_requested.store(true);
 }
 

@@ -17,6 +17,7 @@
 
 #include "bmpc/agent.hpp"
 #include "bmpc/env/point_mass.hpp"
+#include "bmpc/env/wrappers.hpp"
 #include "support/light_agent.hpp"
 
 using namespace bmpc;

@@ -75,7 +75,6 @@ struct EvalResult {
   }
 };
 
-/// What every report carries: the run's position and the agent's counters.
 /// Where the learner of an online run stands (Trainer::run_online), as its report says.
 struct OnlineProgress {
   long updates = 0;         ///< updates run, pretraining included
@@ -84,6 +83,7 @@ struct OnlineProgress {
   long dropped = 0;         ///< records the full queue refused
 };
 
+/// What every report carries: the run's position and the agent's counters.
 struct RunInfo {
   const RunState& state;         ///< after the event
   const TrainerConfig& config;   ///< the run's settings
@@ -93,7 +93,7 @@ struct RunInfo {
   long skipped_updates = 0;      ///< updates skipped for a non-finite loss or gradient
   long restored_weights = 0;     ///< times the last good weights were restored
   float value_scale = 1;         ///< the policy loss's running scale
-  std::optional<OnlineProgress> online;  ///< the learner's progress, in an online run
+  std::optional<OnlineProgress> online{};  ///< the learner's progress, in an online run
 
   /// Steps per second since this process started the run (0 before time passes).
   double steps_per_second() const noexcept {
