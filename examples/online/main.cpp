@@ -1,8 +1,8 @@
 // Learns the point mass as on a robot (docs/online.md): the environment runs in
 // wall-clock time at a fixed control period (bmpc::RealTime), an actor acts and records
 // on this thread, and a learner thread updates beside it; neither waits for the other.
-// Ctrl-C ends the control loop within one period and leaves a checkpoint that --resume
-// continues. The model has the point-mass example's sizes, so bmpc_deploy runs its
+// Ctrl-C ends the control loop at the step in progress and leaves a checkpoint that
+// --resume continues (a second Ctrl-C ends the process at once). The model has the point-mass example's sizes, so bmpc_deploy runs its
 // policy.bin.
 //
 //   bmpc_online [--steps N] [--period-ms P] [--update-ratio R] [--seed S] [--out DIR] [--resume FILE]
@@ -13,6 +13,8 @@
 #include <atomic>
 #include <chrono>
 #include <csignal>
+#include <cstdint>
+#include <ctime>
 #include <cstdio>
 #include <exception>
 #include <string>
@@ -22,23 +24,40 @@
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
+// Nanoseconds of the monotonic clock: clock_gettime is async-signal-safe, so the
+// signal handler can take the time of the request.
+std::int64_t monotonic_ns() {
+  timespec t{};
+  ::clock_gettime(CLOCK_MONOTONIC, &t);
+  return static_cast<std::int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
+}
 
-// Set by the signal handler (lock-free atomics, and clock_gettime, are safe there).
+// Set by the signal handler (lock-free atomics are safe there).
 std::atomic<bool> stop_requested{false};
-std::atomic<Clock::rep> requested_at{0};
-static_assert(std::atomic<bool>::is_always_lock_free && std::atomic<Clock::rep>::is_always_lock_free);
+std::atomic<std::int64_t> requested_at{0};
+static_assert(std::atomic<bool>::is_always_lock_free && std::atomic<std::int64_t>::is_always_lock_free);
 
 void on_signal(int) {
-  Clock::rep none = 0;  // the first request's time is kept
-  requested_at.compare_exchange_strong(none, Clock::now().time_since_epoch().count());
+  std::int64_t none = 0;  // the first request's time is kept
+  requested_at.compare_exchange_strong(none, monotonic_ns());
   stop_requested.store(true);
+}
+
+// SIGINT and SIGTERM stop the run with a checkpoint; a second one ends the process at
+// once (the handler is reset after the first).
+void stop_on_signals() {
+  struct sigaction action {};
+  action.sa_handler = on_signal;
+  action.sa_flags = SA_RESETHAND;
+  sigemptyset(&action.sa_mask);
+  ::sigaction(SIGINT, &action, nullptr);
+  ::sigaction(SIGTERM, &action, nullptr);
 }
 
 // When the last training episode ended: after a stop request, the end of the control loop.
 struct EpisodeClock : bmpc::TrainerObserver {
-  Clock::time_point last_end{};
-  void on_episode_end(const bmpc::RunInfo&, const bmpc::EpisodeReport&) override { last_end = Clock::now(); }
+  std::int64_t last_end = 0;
+  void on_episode_end(const bmpc::RunInfo&, const bmpc::EpisodeReport&) override { last_end = monotonic_ns(); }
 };
 
 struct Options {
@@ -76,14 +95,13 @@ int train(const Options& o) {
   trainer.add_observer(stop);
   EpisodeClock episodes;
   trainer.add_observer(episodes);
-  std::signal(SIGINT, on_signal);
-  std::signal(SIGTERM, on_signal);
+  stop_on_signals();
 
   std::printf("BMPC on the point mass in real time: a %.1f ms control period, %ld steps, update ratio %.2f\n",
               o.period_ms, o.steps, o.online.update_ratio);
   std::fflush(stdout);
   const bmpc::OnlineSummary s = trainer.run_online(o.online, bmpc::OnlineMode::threads);
-  const Clock::time_point returned = Clock::now();
+  const std::int64_t returned = monotonic_ns();
   const bmpc::DurationHistogram& loop = robot.loop_periods();
   std::printf("control loop: period p50 %.2f ms, p99 %.2f ms, max %.2f ms; %ld late actions of %ld steps\n",
               1e3 * loop.quantile(0.5), 1e3 * loop.quantile(0.99), 1e3 * loop.max(), robot.late_actions(), s.recorded);
@@ -92,11 +110,15 @@ int train(const Options& o) {
               s.updates, s.updates_per_second(), s.update_to_data(), s.owed_updates, s.missed_updates,
               s.mean_staleness, s.dropped);
   if (trainer.state().step < o.steps) {
-    const Clock::time_point request{Clock::duration(requested_at.load())};
-    const auto ms = [&](Clock::time_point t) { return std::chrono::duration<double, std::milli>(t - request).count(); };
-    std::printf("stopped at step %lld: the control loop ended %.1f ms after the request, the checkpoint was written "
-                "%.1f ms after it; continue with --resume %s\n",
-                static_cast<long long>(trainer.state().step), ms(episodes.last_end), ms(returned),
+    const std::int64_t request = requested_at.load();
+    const auto ms = [&](std::int64_t t) { return 1e-6 * static_cast<double>(t - request); };
+    if (episodes.last_end >= request) {
+      std::printf("stopped at step %lld: the control loop ended %.1f ms after the request",
+                  static_cast<long long>(trainer.state().step), ms(episodes.last_end));
+    } else {  // the request came during an evaluation or between two episodes
+      std::printf("stopped at step %lld, between two training episodes", static_cast<long long>(trainer.state().step));
+    }
+    std::printf(", the checkpoint was written %.1f ms after it; continue with --resume %s\n", ms(returned),
                 trainer.checkpoint_path().c_str());
   } else {
     std::printf("final evaluation: MPC policy %.1f, network policy %.1f\n",

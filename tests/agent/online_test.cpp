@@ -257,6 +257,13 @@ TEST_CASE("the actor acts on, without waiting, while the learner is stalled", "[
     const std::lock_guard stalled(stall);
     learner.run(stop);
   });
+  // Should a check throw, the learner is let go before the thread is joined.
+  struct LetGo {
+    std::unique_lock<std::mutex>& hold;
+    ~LetGo() {
+      if (hold.owns_lock()) hold.unlock();
+    }
+  } let_go{hold};
   PointMass env;
   Observation<4> obs = env.reset(1);
   actor.begin_episode(obs, 0);
@@ -275,10 +282,42 @@ TEST_CASE("the actor acts on, without waiting, while the learner is stalled", "[
   }
   CHECK(queue.dropped() == steps - 64);  // the full queue refused the rest, counted
   hold.unlock();                         // the learner goes on and takes what the queue kept
-  for (int i = 0; i < 10000 && queue.popped() < 64; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  thread.request_stop();
+  thread.request_stop();                 // it takes every record left before it stops
   thread.join();
   learner.rethrow_failure();
   CHECK(learner.report_view().received.load() == 64);
   CHECK(actor.held_actions() == 0);
+}
+
+TEST_CASE("a run stopped during its pretraining resumes owing the rest of it", "[online]") {
+  constexpr Dims D = test::kLightDims;
+  const AgentConfig config = test::light_config();  // a seed phase of 120 steps
+  Agent<D> agent(config, 1000);
+  {
+    // The seed phase's episodes, and no update yet: as a checkpoint written by a stop
+    // before the learner had run any of the pretraining.
+    PointMass env;
+    TrainerConfig run = test::quiet_run(100);  // two whole episodes, inside the seed phase
+    run.eval_episodes = 0;
+    Trainer trainer(agent, env, env, run);
+    trainer.run();
+  }
+  REQUIRE(agent.buffer().num_episodes() >= 2);
+  REQUIRE(agent.total_updates() == 0);
+  online::TransitionQueue<D> queue(16);
+  online::WeightExchange<Agent<D>::Model> weights(agent.model());
+  OnlineLearner<D> learner(agent, queue, weights, OnlineConfig{});
+  // The resumed run's first record, past the seed phase.
+  online::Transition<D> record;
+  record.step = config.seed_steps + 30;
+  record.episode = 7;
+  record.obs.setZero();
+  record.next.setZero();
+  record.action.setZero();
+  record.mean.setConstant(0.0f);
+  record.std.setConstant(0.5f);
+  REQUIRE(queue.try_push(record));
+  CHECK(learner.process() == 1);
+  CHECK(agent.total_updates() == config.seed_steps + 1);  // the whole pretraining, then the step's update
+  CHECK(learner.report_view().pretraining_updates.load() == config.seed_steps);
 }

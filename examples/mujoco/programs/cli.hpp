@@ -33,14 +33,17 @@ inline int parse_command_line(CLI::App& app, int argc, char** argv) {
   return examples::parse_command_line(app, argc, argv);
 }
 
-// A run's whole configuration as config.toml holds it: [agent] and [trainer].
+// A run's whole configuration as config.toml holds it: [agent], [trainer] and, for an
+// online run, [online].
 struct RunConfig {
   bmpc::AgentConfig agent;
   bmpc::TrainerConfig trainer;
+  bmpc::OnlineConfig online;
   template <typename V>
   void visit_fields(V&& v) {
     bmpc::io::visit_prefixed(agent, v, "agent.");
     bmpc::io::visit_prefixed(trainer, v, "trainer.");
+    bmpc::io::visit_prefixed(online, v, "online.");
   }
 };
 
@@ -52,7 +55,8 @@ inline const std::set<std::string, std::less<>>& owned_settings() {
   static const std::set<std::string, std::less<>> owned = {
       "agent.recipe", "agent.seed", "agent.seed_steps", "agent.episode_length", "agent.model.episodic",
       "trainer.task", "trainer.preset", "trainer.total_steps", "trainer.eval_every", "trainer.eval_episodes",
-      "trainer.checkpoint_every", "trainer.env_seed"};
+      "trainer.checkpoint_every", "trainer.env_seed", "online.update_ratio", "online.publish_every",
+      "online.plan_budget_ms", "online.actor_threads"};
   return owned;
 }
 
@@ -157,7 +161,8 @@ inline void add_train_options(CLI::App& app, TrainOptions& o, bool& list) {
   defaults.visit_fields(detail::SettingOptions{app, o});
 }
 
-// Merges bmpc-train's command line into o.agent and o.trainer: the spec's defaults with
+// Merges bmpc-train's command line into o.agent, o.trainer and o.online_config (a file
+// with [online] also sets o.online): the spec's defaults with
 // the recipe's switches, or the file of --config (as it is: its resolved values too);
 // then the options that were given (every one without --config); then the --<key>
 // settings. Throws bmpc::ConfigError naming a setting whose value is not valid; the
@@ -170,6 +175,7 @@ inline void resolve_run(const CLI::App& app, TrainOptions& o) {
     const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     if (!in.good() && !in.eof()) throw bmpc::ConfigError(o.config.string() + ": cannot be read");
     bmpc::io::config_from_text(text, run, o.config.string());
+    o.online = o.online || text.find("\n[online]\n") != std::string::npos;  // an online run's file
   }
   auto take = [&](const char* option) { return !from_file || app.count(option) > 0; };
   if (take("--recipe")) run.agent = bmpc::apply_recipe(run.agent, recipe_named(o.recipe));
@@ -185,11 +191,16 @@ inline void resolve_run(const CLI::App& app, TrainOptions& o) {
   if (take("--eval-episodes")) run.trainer.eval_episodes = o.eval_episodes;
   if (take("--checkpoint-every")) run.trainer.checkpoint_every = o.checkpoint_every;
   if (take("--episodic")) run.agent.model.episodic = o.episodic;
+  if (take("--update-ratio")) run.online.update_ratio = o.online_config.update_ratio;
+  if (take("--publish-every")) run.online.publish_every = o.online_config.publish_every;
+  if (take("--plan-budget-ms")) run.online.plan_budget_ms = o.online_config.plan_budget_ms;
+  if (take("--actor-threads")) run.online.actor_threads = o.online_config.actor_threads;
   std::string given;
   for (const auto& [key, value] : o.settings) given += key + " = " + value + "\n";
   bmpc::io::config_from_text(given, run, "the command line");
   o.agent = run.agent;
   o.trainer = run.trainer;
+  o.online_config = run.online;
   o.task = run.trainer.task;
   o.preset = run.trainer.preset;
   o.recipe = names(run.agent.recipe)[static_cast<std::size_t>(run.agent.recipe)];

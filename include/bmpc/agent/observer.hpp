@@ -182,12 +182,14 @@ class TrainerObserver {
   /// run() returns normally.
   virtual void on_run_end(const RunInfo&) {}
   /// Polled at every episode end: true stops the run there, with a checkpoint (as
-  /// TrainerConfig::stop_at does), e.g. for early stopping.
+  /// TrainerConfig::stop_at does), e.g. for early stopping. In an online run
+  /// (Trainer::run_online) it is also polled after every step, before on_step: true
+  /// makes that step the episode's last, as a robot stops.
   virtual bool should_stop(const RunInfo&) { return false; }
 };
 
-/// \brief Stops the run at the first episode end after `flag` reads true, with a
-/// checkpoint. Setting an std::atomic<bool> is async-signal-safe, so a SIGINT or
+/// \brief Stops the run at the first episode end after `flag` reads true (online: at the
+/// step in progress), with a checkpoint. Setting an std::atomic<bool> is async-signal-safe, so a SIGINT or
 /// SIGTERM handler can end a run this way without losing its progress.
 class StopFlag : public TrainerObserver {
  public:

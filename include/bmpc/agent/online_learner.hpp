@@ -254,7 +254,13 @@ class OnlineLearner {
 
   // The updates the steps up to `step` make due, each once.
   void schedule(std::int64_t step) {
-    if (scheduled_ < 0) scheduled_ = step;  // the run's first record (a resumed run's too)
+    if (scheduled_ < 0) {  // the run's first record (a resumed run's too)
+      scheduled_ = step;
+      // The pretraining is the agent's first seed_steps updates: a run stopped during it
+      // resumes owing the rest.
+      const long seed_steps = agent_.config().seed_steps;
+      if (step > seed_steps && agent_.total_updates() < seed_steps) owed_pretraining_ += seed_steps - agent_.total_updates();
+    }
     for (; scheduled_ <= step; ++scheduled_) schedule_one(scheduled_);
   }
 

@@ -82,10 +82,11 @@ class DurationHistogram {
   double min() const noexcept { return min_; }
   /// The longest (0 when none).
   double max() const noexcept { return max_; }
-  /// The `q` quantile (q in [0, 1]): the upper edge of the bucket that holds it, within
+  /// The `q` quantile (q in [0, 1]; NaN reads as the median): the upper edge of the bucket that holds it, within
   /// the minimum and the maximum (the maximum in the last bucket); 0 when none.
   double quantile(double q) const noexcept {
     if (n_ == 0) return 0.0;
+    if (std::isnan(q)) q = 0.5;
     const auto rank = static_cast<std::int64_t>(std::ceil(std::clamp(q, 0.0, 1.0) * static_cast<double>(n_)));
     std::int64_t seen = 0;
     for (int b = 0; b < kBuckets; ++b) {
