@@ -16,7 +16,7 @@ code=0
 wait "$pid" || code=$?
 cat "$out.log"
 [ "$code" = 143 ] || { echo "FAIL: exit code $code, expected 143"; exit 1; }
-grep -q "stopping at the end of this episode" "$out.log" || { echo "FAIL: no stop message"; exit 1; }
+grep -q "stopping with a checkpoint at the end of this episode" "$out.log" || { echo "FAIL: no stop message"; exit 1; }
 grep -Eq "stopped at step [0-9]+ of 200000; continue with --resume" "$out.log" ||
   { echo "FAIL: not stopped before the run's end"; exit 1; }
 [ -f "$out/checkpoint.bin" ] || { echo "FAIL: no checkpoint"; exit 1; }
