@@ -1,8 +1,9 @@
 // The layers' product (nn::Gemm) against Eigen's plain product, on whichever kernel this
 // build uses (libxsmm's or Eigen's, CMake option BMPC_KERNELS): whole panels, the columns
-// left over, matrix-vector products, operands with strides, and weights too large for
-// the accelerated path.
+// left over, matrix-vector products, operands with strides, and weights cut into tiles
+// (or too finely cut for the accelerated path).
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 
 #include "bmpc/nn/gemm.hpp"
@@ -26,7 +27,7 @@ TEMPLATE_TEST_CASE("Gemm::multiply_add matches Eigen's product", "[nn]", float, 
       {32, 64, 200},   // three panels and 8 columns left over
       {256, 70, 63},   // fewer columns than a panel
       {384, 134, 129}, // two panels and one column
-      {384, 384, 128}, // weights beyond the accelerated path's limit
+      {384, 384, 128}, // weights cut into tiles
       {17, 5, 1},      // a matrix-vector product
   }));
   const Matrix w = Matrix::Random(m, k), x = Matrix::Random(k, n), y0 = Matrix::Random(m, n);
@@ -53,4 +54,45 @@ TEMPLATE_TEST_CASE("Gemm::multiply_add matches Eigen's product", "[nn]", float, 
   gemm.multiply_add(w, x_view, y_view);
   CHECK((big_y.topRows(m) - expected).cwiseAbs().maxCoeff() <= tolerance * S(k));
   CHECK(big_y.bottomRows(2).isZero());
+}
+
+TEMPLATE_TEST_CASE("Gemm cuts large weights into tiles and gives the same product", "[nn]", float, double) {
+  using S = TestType;
+  using Matrix = Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>;
+  // {m, k, n, tile KiB, tiles expected on the accelerated path (float, double)}
+  const auto [m, k, n, kib, tiles_float, tiles_double] = GENERATE(table<Index, Index, Index, Index, int, int>({
+      {100, 300, 200, 16, 8, 12},  // rows and columns cut, short last tiles, 8 columns left over
+      {384, 384, 128, 256, 3, 5},  // the 1M preset's hidden layer as on a 512 KiB L2
+      {512, 518, 256, 512, 3, 5},  // the 5M preset's first hidden layer as on a 1 MiB L2
+      {384, 384, 64, 1, 0, 0},     // more tiles than a shape may have: Eigen's kernel
+  }));
+  const Matrix w = Matrix::Random(m, k), x = Matrix::Random(k, n), y0 = Matrix::Random(m, n);
+  const Matrix expected = y0 + w * x;
+  const S tolerance = std::is_same_v<S, float> ? S(1e-5) : S(1e-12);
+  Gemm<S> gemm(512, 512, 520);
+  gemm.prepare(m, k, kib * 1024);
+  const int tiles = std::is_same_v<S, float> ? tiles_float : tiles_double;
+  CHECK(gemm.tiles(m, k) == (Gemm<S>::accelerated() ? tiles : 0));
+  Matrix y = y0;
+  gemm.multiply_add(w, x, y);
+  INFO("m " << m << ", k " << k << ", n " << n << ", tiles of " << kib << " KiB");
+  CHECK((y - expected).cwiseAbs().maxCoeff() <= tolerance * S(k));
+}
+
+TEST_CASE("Gemm's default tile holds half the L2 cache", "[nn]") {
+  const Index half_l2 = std::max<Index>(Eigen::l2CacheSize() / 2, 64 * 1024);
+  CHECK(Gemm<float>::default_tile_bytes() == half_l2);
+  Gemm<float> by_default(384, 256, 384), explicitly(384, 256, 384);
+  by_default.prepare(384, 384);
+  explicitly.prepare(384, 384, half_l2);
+  CHECK(by_default.tiles(384, 384) == explicitly.tiles(384, 384));
+  CHECK(by_default.tiles(384, 384) >= (Gemm<float>::accelerated() ? 1 : 0));
+  // No tile size at all: tiles of a single column, not a division by zero.
+  Gemm<float> thin(8, 128, 8);
+  thin.prepare(8, 8, 0);
+  CHECK(thin.tiles(8, 8) == (Gemm<float>::accelerated() ? 8 : 0));
+  const Eigen::MatrixXf w = Eigen::MatrixXf::Random(8, 8), x = Eigen::MatrixXf::Random(8, 128);
+  Eigen::MatrixXf y = Eigen::MatrixXf::Zero(8, 128);
+  thin.multiply_add(w, x, y);
+  CHECK((y - w * x).cwiseAbs().maxCoeff() <= 1e-5f * 8);
 }
