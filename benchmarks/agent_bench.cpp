@@ -61,22 +61,64 @@ void report(benchmark::State& state, double flops_per_iteration, int threads) {
   state.counters["threads"] = threads;
 }
 
-// A model with the initialisation of docs/algorithm.md §1.4.
+// A model with the initialisation of docs/algorithm.md §1.4, computing in `precision`.
 template <Dims D>
-Model<D> initialised_model() {
+Model<D> initialised_model(nn::Precision precision = nn::Precision::fp32) {
   ModelConfig config;
   config.discount = 0.99;
   Model<D> model(config);
   Rng rng(1);
   model.initialize(rng);
+  model.set_precision(precision);
   return model;
+}
+
+// The plans' second argument: 0 fp32, 1 bf16 (the label names the bf16 kernel).
+nn::Precision precision_arg(benchmark::State& state) {
+  if (state.range(1) == 0) return nn::Precision::fp32;
+  state.SetLabel(nn::choose_bf16_kernel() == nn::Bf16Kernel::hardware ? "bf16, avx512bf16" : "bf16, emulated");
+  return nn::Precision::bf16;
+}
+
+// How the bf16 plan's action and value compare with the fp32 plan's on the same
+// weights, observations and random draws: 64 observations, first-step plans without
+// noise; `agree`: the share of actions within 0.05 of fp32's in every dimension;
+// `action_err`: the mean largest difference; `value_err`: the mean |Δ value| / |value|.
+// The weights are perturbed from the initialisation so that plans differ by observation.
+template <Dims D>
+void BM_bf16_plan_agreement(benchmark::State& state) {
+  Model<D> fp32 = initialised_model<D>();
+  Rng noise(5);
+  for (Index i = 0; i < fp32.model_params().size(); ++i) fp32.model_params()[i] += 0.02f * static_cast<float>(noise.normal());
+  Model<D> bf16 = fp32;
+  bf16.set_precision(nn::Precision::bf16);
+  MppiConfig config;
+  ThreadPool pool(1);
+  constexpr int n = 64;
+  double agree = 0, action_err = 0, value_err = 0;
+  for (auto _ : state) {
+    Mppi<Model<D>> p32(fp32, config, pool, 1, 7), p16(bf16, config, pool, 1, 7);
+    for (int i = 0; i < n; ++i) {
+      const nn::Batch<float, D.obs> obs = nn::Batch<float, D.obs>::Random(D.obs, 1);
+      const auto a = p32.plan(fp32, obs, {.first_step = true, .noise = Noise::none});
+      const auto b = p16.plan(bf16, obs, {.first_step = true, .noise = Noise::none});
+      const double diff = (a.action - b.action).cwiseAbs().maxCoeff();
+      agree += diff <= 0.05 ? 1 : 0;
+      action_err += diff;
+      value_err += std::abs(a.value - b.value) / std::max(1e-6, std::abs(static_cast<double>(a.value)));
+    }
+  }
+  state.counters["agree"] = agree / n;
+  state.counters["action_err"] = action_err / n;
+  state.counters["value_err"] = value_err / n;
+  state.SetLabel(nn::choose_bf16_kernel() == nn::Bf16Kernel::hardware ? "avx512bf16" : "emulated");
 }
 
 template <Dims D>
 void BM_plan_acting(benchmark::State& state) {
   using Model = bmpc::Model<D>;
   const int threads = static_cast<int>(state.range(0));
-  const Model model = initialised_model<D>();
+  const Model model = initialised_model<D>(precision_arg(state));
   MppiConfig config;
   ThreadPool pool(threads);
   Mppi<Model> planner(model, config, pool, 1, 2);
@@ -94,7 +136,7 @@ void BM_plan_reanalysis(benchmark::State& state) {
   using Model = bmpc::Model<D>;
   const int threads = static_cast<int>(state.range(0));
   constexpr Index n = 60;
-  const Model model = initialised_model<D>();
+  const Model model = initialised_model<D>(precision_arg(state));
   MppiConfig config;
   ThreadPool pool(threads);
   Mppi<Model> planner(model, config, pool, n, 2);
@@ -148,14 +190,19 @@ void BM_policy_forward(benchmark::State& state) {
   report(state, flops<typename Model::Encoder>(1) + flops<typename Model::Policy>(1), 1);
 }
 
-// The deployed network policy (bmpc::Policy): the same forward without the agent.
+// The deployed network policy (bmpc::Policy): the same forward without the agent; with
+// argument 1, its products in bf16 (on AVX512-BF16 where the CPU has it, the label says).
 template <Dims D>
 void BM_deployed_policy(benchmark::State& state) {
-  Policy<D> policy(initialised_model<D>());
+  const auto precision = state.range(0) == 1 ? nn::Precision::bf16 : nn::Precision::fp32;
+  Policy<D> policy(initialised_model<D>(), precision);
   const typename Policy<D>::Obs obs = Policy<D>::Obs::Random();
   for (auto _ : state) benchmark::DoNotOptimize(policy.act(obs).data());
   report(state, flops<typename Policy<D>::Encoder>(1) + flops<typename Policy<D>::PolicyNet>(1), 1);
   state.counters["resident_KiB"] = static_cast<double>(policy.resident_bytes()) / 1024.0;
+  if (precision == nn::Precision::bf16) {
+    state.SetLabel(nn::choose_bf16_kernel() == nn::Bf16Kernel::hardware ? "bf16, avx512bf16" : "bf16, emulated");
+  }
 }
 
 // The same network-policy action from the full training agent (model, learner with its
@@ -182,17 +229,24 @@ constexpr Dims kCpu = PresetCpu<24, 6>;
 BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Arg(2)->Iterations(1);
 BENCHMARK(bench::BM_bf16_peak)->Arg(1)->Arg(2)->Iterations(1);
 BENCHMARK(bench::BM_read_rate)->Arg(450 << 10)->Arg(900 << 10)->Unit(benchmark::kMicrosecond);
-BENCHMARK_TEMPLATE(BM_plan_acting, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_TEMPLATE(BM_plan_acting, kSmall)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_TEMPLATE(BM_plan_reanalysis, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_TEMPLATE(BM_plan_reanalysis, kSmall)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+// Plans: threads × precision (0 fp32, 1 bf16).
+void plan_args(benchmark::internal::Benchmark* b) {
+  for (const int precision : {0, 1}) b->Args({1, precision})->Args({2, precision});
+}
+
+BENCHMARK_TEMPLATE(BM_plan_acting, k1M)->Apply(plan_args)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_plan_acting, kSmall)->Apply(plan_args)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_plan_reanalysis, k1M)->Apply(plan_args)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_plan_reanalysis, kSmall)->Apply(plan_args)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_bf16_plan_agreement, k1M)->Iterations(1)->Unit(benchmark::kMillisecond);
+BENCHMARK_TEMPLATE(BM_bf16_plan_agreement, kSmall)->Iterations(1)->Unit(benchmark::kMillisecond);
 BENCHMARK_TEMPLATE(BM_update, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_update, kSmall)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_update, kCpu)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_policy_forward, k1M)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_policy_forward, kSmall)->Unit(benchmark::kMicrosecond);
-BENCHMARK_TEMPLATE(BM_deployed_policy, k1M)->Unit(benchmark::kMicrosecond);
-BENCHMARK_TEMPLATE(BM_deployed_policy, kSmall)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_deployed_policy, k1M)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_deployed_policy, kSmall)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_training_agent_policy, k1M)->Unit(benchmark::kMicrosecond);
 
 }  // namespace

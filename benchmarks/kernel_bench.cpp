@@ -1,7 +1,8 @@
 // The layers' product kernel at the planner's shapes: nn::Gemm (the kernel this build
-// chose, BMPC_KERNELS) against Eigen's own product, y += W x with W the layer's m × k
-// weights and 256 columns (one planner chunk). Run the two interleaved in one process,
-// so that they see the same machine:
+// chose, BMPC_KERNELS) against Eigen's own product and, where the build found them,
+// Debian's BLIS and OpenBLAS on one thread, y += W x with W the layer's m × k weights and
+// 256 columns (one planner chunk); and nn::Gemm's tiles of the wide shapes at several
+// sizes. Run them interleaved in one process, so that they see the same machine:
 //
 //   bmpc_bench_kernel --benchmark_counters_tabular=true --benchmark_repetitions=5 \
 //     --benchmark_enable_random_interleaving=true --benchmark_report_aggregates_only=true
@@ -13,8 +14,10 @@
 
 #include <benchmark/benchmark.h>
 
+#include <bmpc/nn/bf16.hpp>
 #include <bmpc/nn/gemm.hpp>
 
+#include "blas_products.hpp"
 #include "peak.hpp"
 
 namespace {
@@ -64,8 +67,96 @@ void BM_layer_product(benchmark::State& state) {
   state.SetLabel(Gemm<float>::accelerated() ? "libxsmm build" : "eigen build");
 }
 
+// The bf16 product (nn/bf16.hpp) on the same shapes: range(3) 0 the emulated kernel, 1
+// the AVX512-BF16 one (skipped on a CPU without it). `bf16 peak`: the vdpbf16ps loop.
+void BM_bf16_product(benchmark::State& state) {
+  const auto kernel = state.range(3) == 0 ? bmpc::nn::Bf16Kernel::emulated : bmpc::nn::Bf16Kernel::hardware;
+  if (kernel == bmpc::nn::Bf16Kernel::hardware && !bmpc::nn::bf16_hardware_available()) {
+    state.SkipWithError("this CPU has no AVX512-BF16");
+    return;
+  }
+  Operands o(state);
+  const Index m = o.w.rows(), k = o.w.cols(), n = o.x.cols();
+  bmpc::nn::Bf16Weights weights;
+  weights.assign(o.w.data(), m, k, kernel);
+  bmpc::nn::Bf16Product product(m, k, n);
+  product.prepare(m, k);
+  for (auto _ : state) {
+    product.multiply_add(weights, o.x.data(), n, o.y.data());
+    benchmark::DoNotOptimize(o.y.data());
+  }
+  rate(state);
+  state.counters["bf16 peak"] = bench::bf16_peak_gflops(1);
+  state.SetLabel(kernel == bmpc::nn::Bf16Kernel::hardware ? "avx512bf16" : "emulated");
+}
+
+void bf16_shapes(benchmark::internal::Benchmark* b) {
+  for (const Index kernel : {0, 1}) {
+    for (const auto& [m, k] : {std::pair<Index, Index>{64, 37}, {64, 64}, {256, 70}, {256, 256}, {64, 256},
+                               {384, 134}, {384, 384}, {128, 384}, {512, 518}, {512, 512}}) {
+      b->Args({m, k, 256, kernel});
+    }
+  }
+}
+
+// A BLAS library's sgemm on the same operands (skipped where the build did not find it).
+void blas_product(benchmark::State& state, const bench::BlasProduct& blas) {
+  if (blas.multiply_add == nullptr) {
+    state.SkipWithError("not found when the build was configured");
+    return;
+  }
+  Operands o(state);
+  const int m = static_cast<int>(o.w.rows()), k = static_cast<int>(o.w.cols()), n = static_cast<int>(o.x.cols());
+  blas.multiply_add(m, n, k, o.w.data(), o.x.data(), o.y.data());
+  if (!o.y.isApprox(o.w * o.x, 1e-4f)) {
+    state.SkipWithError("disagrees with Eigen's product");
+    return;
+  }
+  for (auto _ : state) {
+    blas.multiply_add(m, n, k, o.w.data(), o.x.data(), o.y.data());
+    benchmark::DoNotOptimize(o.y.data());
+  }
+  rate(state);
+  state.SetLabel(blas.kernel);
+}
+
+void BM_blis_product(benchmark::State& state) {
+  static const bench::BlasProduct blis = bench::blis_product();
+  blas_product(state, blis);
+}
+
+void BM_openblas_product(benchmark::State& state) {
+  static const bench::BlasProduct openblas = bench::openblas_product();
+  blas_product(state, openblas);
+}
+
+// The wide shapes with W cut into tiles of at most range(3) KiB (0: one tile, however
+// large W is), to choose Gemm::default_tile_bytes().
+void BM_layer_product_tiled(benchmark::State& state) {
+  Operands o(state);
+  Gemm<float> gemm(o.w.rows(), o.x.cols(), o.w.cols());
+  const Index kib = state.range(3);
+  gemm.prepare(o.w.rows(), o.w.cols(), kib == 0 ? Index{1} << 40 : kib * 1024);
+  for (auto _ : state) {
+    gemm.multiply_add(o.w, o.x, o.y);
+    benchmark::DoNotOptimize(o.y.data());
+  }
+  rate(state);
+  state.counters["tiles"] = gemm.tiles(o.w.rows(), o.w.cols());
+}
+
+void wide_shapes(benchmark::internal::Benchmark* b) {
+  for (const auto& [m, k] : {std::pair<Index, Index>{256, 256}, {384, 384}, {512, 518}, {512, 512}}) {
+    for (const Index kib : {0, 128, 256, 512}) b->Args({m, k, 256, kib});
+  }
+}
+
 BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Iterations(1);
 BENCHMARK(BM_eigen_product)->Apply(shapes);
 BENCHMARK(BM_layer_product)->Apply(shapes);
+BENCHMARK(BM_layer_product_tiled)->Apply(wide_shapes);
+BENCHMARK(BM_bf16_product)->Apply(bf16_shapes);
+BENCHMARK(BM_blis_product)->Apply(shapes);
+BENCHMARK(BM_openblas_product)->Apply(shapes);
 
 }  // namespace

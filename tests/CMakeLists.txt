@@ -70,6 +70,7 @@ bmpc_add_test(math_tests unit
   math/statistics_test.cpp
   math/two_hot_test.cpp)
 bmpc_add_test(nn_tests unit
+  nn/bf16_test.cpp
   nn/gemm_test.cpp
   nn/gradient_test.cpp
   nn/init_test.cpp
@@ -88,6 +89,11 @@ target_link_libraries(nn_tests PRIVATE Threads::Threads)
 if(bmpc_kernels STREQUAL "libxsmm")
   target_compile_definitions(nn_tests PRIVATE BMPC_EXPECT_LIBXSMM=1)
 endif()
+# The AVX512-BF16 kernel's test: skipped, not passed, on a CPU without the instruction.
+add_test(NAME "nn_tests: the AVX512-BF16 kernel agrees with the emulated bf16 product"
+         COMMAND nn_tests "the AVX512-BF16 kernel agrees with the emulated bf16 product")
+set_tests_properties("nn_tests: the AVX512-BF16 kernel agrees with the emulated bf16 product" PROPERTIES
+                     LABELS unit SKIP_REGULAR_EXPRESSION "SKIPPED: this CPU has no AVX512-BF16")
 
 # Checks of the build and the tooling rather than of run-time behaviour; the sanitizer
 # build (BMPC_SANITIZE) leaves them out, and the allocation test, which replaces the

@@ -73,6 +73,59 @@ TEST_CASE("the deployed policy acts as the agent's network policy", "[deploy]") 
   CHECK(a.rejected() == 1);
 }
 
+TEST_CASE("the deployed policy in bf16 acts within bf16's rounding of the fp32 policy", "[deploy]") {
+  auto& t = trained();
+  Policy<kDims> fp32(t.agent.model());
+  Policy<kDims> bf16(t.agent.model(), nn::Precision::bf16);
+  CHECK(bf16.precision() == nn::Precision::bf16);
+  Policy<kDims> copy = bf16;  // a copy keeps the precision
+  CHECK(copy.precision() == nn::Precision::bf16);
+  // The same arithmetic, with the emulated kernel in every layer: the reference.
+  using Enc = Policy<kDims>::Encoder;
+  using Net = Policy<kDims>::PolicyNet;
+  const auto& model = t.agent.model();
+  typename Enc::Bf16Layers enc_bf16;
+  typename Net::Bf16Layers net_bf16;
+  Enc::to_bf16(model.model_params().data(), enc_bf16, nn::Bf16Kernel::emulated);
+  Net::to_bf16(model.policy_params().data(), net_bf16, nn::Bf16Kernel::emulated);
+  Enc encoder;
+  Net net;
+  auto enc_ws = encoder.make_workspace(1, nn::Precision::bf16);
+  auto net_ws = net.make_workspace(1, nn::Precision::bf16);
+  double largest = 0;
+  for (std::uint64_t seed = 0; seed < 20; ++seed) {
+    const Observation<4> obs = PointMass{}.reset(seed);
+    const auto a32 = fp32.act(obs);
+    const auto a16 = bf16.act(obs);
+    CHECK(copy.act(obs) == a16);
+    largest = std::max(largest, static_cast<double>((a16 - a32).cwiseAbs().maxCoeff()));
+    nn::Batch<float, kDims.latent> z(kDims.latent, 1);
+    nn::Batch<float, 2 * kDims.action> out(2 * kDims.action, 1);
+    encoder.forward(model.model_params().data(), obs, z, enc_ws, &enc_bf16);
+    net.forward(model.policy_params().data(), z, out, net_ws, &net_bf16);
+    Policy<kDims>::Action emulated;
+    policy_head::mean_action<kDims.action>(out, emulated);
+    // The hardware kernel (where chosen) sums in another order: within fp32 rounding.
+    CHECK((a16 - emulated).cwiseAbs().maxCoeff() <= 1e-4f);
+  }
+  // bf16 keeps 8 significant bits: the actions move, but by little.
+  CHECK(largest > 0);
+  CHECK(largest < 0.05);
+  // What it adds is the bf16 form of every W: half of W's bytes (rows padded to 16, k
+  // to even) on the hardware kernel, the rounded fp32 values on the emulated one.
+  Eigen::Index added = 0;
+  auto add = [&](const auto& layers) {
+    for (const auto& w : layers) {
+      if (w.empty()) continue;
+      added += nn::choose_bf16_kernel() == nn::Bf16Kernel::hardware ? (w.rows() + 15) / 16 * 16 * ((w.cols() + 1) / 2) * 4
+                                                                    : w.rows() * w.cols() * 4;
+    }
+  };
+  add(enc_bf16);
+  add(net_bf16);
+  CHECK(static_cast<Eigen::Index>(bf16.resident_bytes() - fp32.resident_bytes()) == added);
+}
+
 TEST_CASE("finite weights whose forward overflows give the zero action, counted", "[deploy]") {
   auto model = trained().agent.model();
   auto& weights = model.policy_params();

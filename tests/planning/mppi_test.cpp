@@ -209,17 +209,25 @@ TEST_CASE("iterations: +2 for action_dim >= 20", "[planning]") {
   CHECK(Mppi<QuadraticModel<20>>(m20, config, serial()).iterations() == 8);
 }
 
-TEST_CASE("same seed and thread count: bit-for-bit the same plans", "[planning][threads]") {
-  using Tiny = Model<Dims{.obs = 6, .action = 3, .latent = 16, .mlp = 32, .enc = 16}>;
+namespace {
+using Tiny = Model<Dims{.obs = 6, .action = 3, .latent = 16, .mlp = 32, .enc = 16}>;
+
+// Random weights everywhere, so that returns differ between candidates.
+Tiny random_tiny(std::uint64_t seed) {
   ModelConfig model_config;
   model_config.discount = 0.99;
   Tiny model(model_config);
-  // Random weights everywhere, so that returns differ between candidates.
-  Rng init(1);
+  Rng init(seed);
   model.initialize(init);
   for (Index i = 0; i < model.model_params().size(); ++i) {
     model.model_params()[i] += 0.05f * static_cast<float>(init.normal());
   }
+  return model;
+}
+}  // namespace
+
+TEST_CASE("same seed and thread count: bit-for-bit the same plans", "[planning][threads]") {
+  const Tiny model = random_tiny(1);
   const int threads = GENERATE(1, 2);
   INFO("threads " << threads);
   MppiConfig config;
@@ -241,6 +249,69 @@ TEST_CASE("same seed and thread count: bit-for-bit the same plans", "[planning][
   CHECK(sa == sb);
   CHECK(va == vb);
   CHECK(a.returns() == b.returns());
+}
+
+TEST_CASE("a model in bf16 computes within bf16's rounding of fp32, follows new weights, and plans", "[planning]") {
+  const Tiny fp32 = random_tiny(2);
+  Tiny bf16 = fp32;
+  bf16.set_precision(nn::Precision::bf16);
+  CHECK(bf16.precision() == nn::Precision::bf16);
+  CHECK(fp32.precision() == nn::Precision::fp32);
+  const Index n = 9;
+  auto ws32 = fp32.make_workspace(n);
+  auto ws16 = bf16.make_workspace(n);
+  const nn::Batch<float, 6> obs = nn::Batch<float, 6>::Random(6, n);
+  const nn::Batch<float, 3> a = nn::Batch<float, 3>::Random(3, n);
+  nn::Batch<float, 16> z32(16, n), z16(16, n), next32(16, n), next16(16, n);
+  nn::Batch<float, 1> r32(1, n), r16(1, n);
+  fp32.encode(obs, z32, ws32);
+  bf16.encode(obs, z16, ws16);
+  // SimNorm latents: every entry in [0, 1]; bf16 keeps 8 significant bits at each layer.
+  CHECK(z16 != z32);
+  CHECK((z16 - z32).cwiseAbs().maxCoeff() < 0.05f);
+  fp32.next(z32, a, next32, ws32);
+  bf16.next(z32, a, next16, ws16);
+  CHECK((next16 - next32).cwiseAbs().maxCoeff() < 0.05f);
+  fp32.reward(z32, a, r32, ws32);
+  bf16.reward(z32, a, r16, ws16);
+  CHECK((r16 - r32).cwiseAbs().maxCoeff() < 0.05f * (1 + r32.cwiseAbs().maxCoeff()));
+  // A workspace made in fp32 keeps computing in fp32, even on a bf16 model.
+  auto ws_fp32_made = fp32.make_workspace(n);
+  nn::Batch<float, 16> z_other(16, n);
+  bf16.encode(obs, z_other, ws_fp32_made);
+  CHECK(z_other == z32);
+  // New weights by copy_parameters_from: converted again.
+  Tiny other = fp32;
+  for (Index i = 0; i < other.model_params().size(); ++i) other.model_params()[i] *= -1.0f;
+  Tiny other_bf16 = bf16;  // shares the conversion until one of them converts again
+  other_bf16.copy_parameters_from(other);
+  auto ws_other = other_bf16.make_workspace(n);
+  auto ws_other32 = other.make_workspace(n);
+  other_bf16.encode(obs, z16, ws_other);
+  other.encode(obs, z32, ws_other32);
+  CHECK((z16 - z32).cwiseAbs().maxCoeff() < 0.05f);
+  bf16.encode(obs, z_other, ws16);  // the first copy keeps its own weights' conversion
+  fp32.encode(obs, z32, ws32);
+  CHECK((z_other - z32).cwiseAbs().maxCoeff() < 0.05f);
+  // A target copy of the ensemble is read in fp32, this model's own members in bf16.
+  const auto target = bf16.model_params();
+  const float* target_members = target.data() + Tiny::value_offset;
+  nn::Batch<float, 1> v16(1, n), v32(1, n);
+  fp32.encode(obs, z32, ws32);
+  bf16.ensemble_value(target_members, z32, v16, ws16, {0, 1}, Reduce::average);
+  fp32.ensemble_value(target_members, z32, v32, ws32, {0, 1}, Reduce::average);
+  CHECK(v16 == v32);
+  bf16.ensemble_value(bf16.model_params().data() + Tiny::value_offset, z32, v16, ws16, {0, 1}, Reduce::average);
+  CHECK(v16 != v32);
+  CHECK((v16 - v32).cwiseAbs().maxCoeff() < 0.05f * (1 + v32.cwiseAbs().maxCoeff()));
+  // It plans, in bf16: the same seed and draws give another plan than fp32's.
+  MppiConfig config;
+  Mppi<Tiny> planner16(bf16, config, pool_of(1), 1, 42), planner32(fp32, config, pool_of(1), 1, 42);
+  const auto plan16 = planner16.plan(bf16, obs.col(0), {.first_step = true, .noise = Noise::none});
+  const auto plan32 = planner32.plan(fp32, obs.col(0), {.first_step = true, .noise = Noise::none});
+  CHECK(plan16.action.allFinite());
+  CHECK(plan16.value != plan32.value);
+  CHECK(std::abs(plan16.value - plan32.value) < 0.05f * (1 + std::abs(plan32.value)));
 }
 
 TEST_CASE("two threads converge like one", "[planning][threads]") {

@@ -179,7 +179,8 @@ TEST_CASE("the network-policy forward allocates nothing", "[planning][alloc]") {
 
 TEST_CASE("the deployed policy's act allocates nothing", "[deploy][alloc]") {
   const SmallModel model = initialised_model();
-  Policy<kDims> policy(model);
+  const auto precision = GENERATE(nn::Precision::fp32, nn::Precision::bf16);
+  Policy<kDims> policy(model, precision);
   Policy<kDims>::Obs obs = Policy<kDims>::Obs::Random();
   Policy<kDims>::Obs bad = obs;
   bad(3) = std::numeric_limits<float>::quiet_NaN();

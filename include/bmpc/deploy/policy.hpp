@@ -40,13 +40,15 @@ class Policy {
     action_.setZero();
   }
 
-  /// A copy of the weights (with workspaces of its own).
+  /// A copy of the weights and the precision (with workspaces of its own).
   Policy(const Policy& other) : Policy() { *this = other; }
-  /// Copies the weights; the workspaces stay this object's.
+  /// Copies the weights and the precision; the workspaces stay this object's.
   Policy& operator=(const Policy& other) {
     encoder_params_ = other.encoder_params_;
     policy_params_ = other.policy_params_;
     rejected_ = other.rejected_;
+    // New weights: converted again in bf16; in fp32 the workspaces serve as they are.
+    if (other.precision_ != precision_ || precision_ == nn::Precision::bf16) set_precision(other.precision_);
     return *this;
   }
   Policy(Policy&&) noexcept = default;             ///< moves weights and workspaces
@@ -57,6 +59,9 @@ class Policy {
     encoder_params_ = model.model_params().head(Encoder::param_count);
     policy_params_ = model.policy_params();
   }
+
+  /// The same in `precision` (see set_precision).
+  Policy(const Model<D, float>& model, nn::Precision precision) : Policy(model) { set_precision(precision); }
 
   /// Loads the policy of an exported model (bmpc::export_policy, bmpc-train's
   /// policy.bin) or of a training checkpoint. Throws CheckpointError naming the file
@@ -72,6 +77,25 @@ class Policy {
     return p;
   }
 
+  /// Computes act()'s products in `precision` from now on (allocates; call it before the
+  /// control loop). In bf16 the weights are converted here (again after weights are read
+  /// into this object by other means than copying a Policy), and read at half the bytes
+  /// (on AVX512-BF16 where the CPU has it, emulated otherwise: nn/bf16.hpp).
+  void set_precision(nn::Precision precision) {
+    precision_ = precision;
+    encoder_ws_ = encoder_.make_workspace(1, precision);
+    policy_ws_ = policy_.make_workspace(1, precision);
+    if (precision == nn::Precision::bf16) {
+      Encoder::to_bf16(encoder_params_.data(), encoder_bf16_);
+      PolicyNet::to_bf16(policy_params_.data(), policy_bf16_);
+    } else {
+      encoder_bf16_ = {};
+      policy_bf16_ = {};
+    }
+  }
+  /// The precision of act()'s products (fp32 unless set_precision said otherwise).
+  nn::Precision precision() const noexcept { return precision_; }
+
   /// The action for `obs`: tanh(μ_raw) of the policy at encoder(obs). A non-finite
   /// observation, or finite weights whose forward overflows, gives the zero action
   /// (counted in rejected()): a controller keeps running where the training agent's
@@ -82,8 +106,9 @@ class Policy {
       ++rejected_;
       return action_;
     }
-    encoder_.forward(encoder_params_.data(), obs, z_, encoder_ws_);
-    policy_.forward(policy_params_.data(), z_, out_, policy_ws_);
+    const bool bf16 = precision_ == nn::Precision::bf16;
+    encoder_.forward(encoder_params_.data(), obs, z_, encoder_ws_, bf16 ? &encoder_bf16_ : nullptr);
+    policy_.forward(policy_params_.data(), z_, out_, policy_ws_, bf16 ? &policy_bf16_ : nullptr);
     policy_head::mean_action<D.action>(out_, action_);
     if (!action_.allFinite()) {
       action_.setZero();
@@ -95,12 +120,16 @@ class Policy {
   /// Calls of act() that returned the zero action (a non-finite observation or action).
   long rejected() const noexcept { return rejected_; }
 
-  /// Bytes this object holds on the heap and inline: weights and workspaces.
+  /// Bytes this object holds on the heap and inline: weights (in bf16 also their bf16
+  /// form) and workspaces.
   std::size_t resident_bytes() const noexcept {
     auto arena = [](const nn::Arena<float>& a) { return static_cast<std::size_t>(a.size()) * sizeof(float); };
+    std::size_t packed = 0;
+    for (const auto& w : encoder_bf16_) packed += static_cast<std::size_t>(w.bytes());
+    for (const auto& w : policy_bf16_) packed += static_cast<std::size_t>(w.bytes());
     return sizeof(*this) + arena(encoder_params_) + arena(policy_params_) + arena(encoder_ws_.ping) +
            arena(encoder_ws_.pong) + arena(policy_ws_.ping) + arena(policy_ws_.pong) +
-           sizeof(float) * static_cast<std::size_t>(z_.size() + out_.size());
+           sizeof(float) * static_cast<std::size_t>(z_.size() + out_.size()) + packed;
   }
 
   /// The state: the encoder's and the policy's weights, under the inference model's
@@ -131,6 +160,9 @@ class Policy {
   nn::Batch<float, 2 * D.action> out_;
   Action action_;
   long rejected_ = 0;
+  nn::Precision precision_ = nn::Precision::fp32;
+  typename Encoder::Bf16Layers encoder_bf16_;
+  typename PolicyNet::Bf16Layers policy_bf16_;
 };
 
 }  // namespace bmpc

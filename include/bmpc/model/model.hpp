@@ -8,9 +8,12 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <memory>
 #include <cstdint>
+#include <type_traits>
 
 #include "bmpc/core/dims.hpp"
+#include "bmpc/core/error.hpp"
 #include "bmpc/core/macros.hpp"
 #include "bmpc/core/state_entry.hpp"
 #include "bmpc/math/random.hpp"
@@ -136,6 +139,7 @@ class Model {
     for (int q = 0; q < num_q; ++q) value_.init(value_params(q), rng, options);
     for (auto& p : policy_params_) policy_.init(p.data(), rng);
     if (config_.episodic) termination_.init(termination_params_.data(), rng);
+    refresh_bf16();
   }
 
   /// The validated configuration.
@@ -170,6 +174,39 @@ class Model {
     params_ = other.params_;
     for (std::size_t k = 0; k < policy_params_.size(); ++k) policy_params_[k] = other.policy_params_[k];
     termination_params_ = other.termination_params_;
+    refresh_bf16();
+  }
+
+  /// Computes the inference calls' products in `precision` from now on (allocates).
+  /// Workspaces made before keep computing in fp32: make them after this call. In bf16
+  /// the weights are converted here and by refresh_bf16(), which whoever writes the
+  /// weights calls afterwards (initialize and copy_parameters_from do; writes through
+  /// model_params() or policy_params(), and loading a state, do not).
+  void set_precision(nn::Precision precision) {
+    static_assert(std::is_same_v<S, float> || std::is_same_v<S, double>);
+    if constexpr (std::is_same_v<S, float>) {
+      precision_ = precision;
+      if (precision == nn::Precision::fp32) bf16_.reset();
+      refresh_bf16();
+    } else {
+      if (precision != nn::Precision::fp32) throw ConfigError("Model: bf16 products are for float models");
+    }
+  }
+  /// The precision of the inference calls' products (fp32 unless set_precision said otherwise).
+  nn::Precision precision() const noexcept { return precision_; }
+  /// Converts the weights to bf16 again after they changed (nothing in fp32), in place:
+  /// it allocates only the first time. Not while another thread plans with this model.
+  void refresh_bf16() {
+    if constexpr (std::is_same_v<S, float>) {
+      if (precision_ != nn::Precision::bf16) return;
+      if (bf16_.get() == nullptr) bf16_.reset(new Bf16Mirror);
+      Encoder::to_bf16(params_.data() + encoder_offset, bf16_->encoder);
+      Dynamics::to_bf16(params_.data() + dynamics_offset, bf16_->dynamics);
+      Reward::to_bf16(params_.data() + reward_offset, bf16_->reward);
+      for (int q = 0; q < num_q; ++q) Value::to_bf16(value_params(q), bf16_->value[static_cast<std::size_t>(q)]);
+      for (std::size_t k = 0; k < policy_params_.size(); ++k) Policy::to_bf16(policy_params_[k].data(), bf16_->policy[k]);
+      if (config_.episodic) Termination::to_bf16(termination_params_.data(), bf16_->termination);
+    }
   }
 
   /// The state (docs/design.md, "State"): one trainable tensor per network.
@@ -203,12 +240,12 @@ class Model {
   Workspace make_workspace(Index capacity) const {
     Workspace ws;
     ws.capacity = capacity;
-    ws.encoder = encoder_.make_workspace(capacity);
-    ws.dynamics = dynamics_.make_workspace(capacity);
-    ws.reward = reward_.make_workspace(capacity);
-    ws.value = value_.make_workspace(capacity);
-    ws.policy = policy_.make_workspace(capacity);
-    if (config_.episodic) ws.termination = termination_.make_workspace(capacity);
+    ws.encoder = encoder_.make_workspace(capacity, precision_);
+    ws.dynamics = dynamics_.make_workspace(capacity, precision_);
+    ws.reward = reward_.make_workspace(capacity, precision_);
+    ws.value = value_.make_workspace(capacity, precision_);
+    ws.policy = policy_.make_workspace(capacity, precision_);
+    if (config_.episodic) ws.termination = termination_.make_workspace(capacity, precision_);
     ws.za.resize(za_dim, capacity);
     ws.logits.resize(num_bins, capacity);
     ws.policy_out.resize(2 * D.action, capacity);
@@ -219,14 +256,14 @@ class Model {
 
   /// z = encoder(obs).
   BMPC_NONBLOCKING void encode(ConstRef<obs_dim> obs, Ref<latent_dim> z, Workspace& ws) const noexcept {
-    encoder_.forward(params_.data() + encoder_offset, obs, z, ws.encoder);
+    encoder_.forward(params_.data() + encoder_offset, obs, z, ws.encoder, bf16_ ? &bf16_->encoder : nullptr);
   }
 
   /// z' = dynamics([z, a]).
   BMPC_NONBLOCKING void next(ConstRef<latent_dim> z, ConstRef<action_dim> a, Ref<latent_dim> z_next,
                              Workspace& ws) const noexcept {
     auto za = concat(z, a, ws);
-    dynamics_.forward(params_.data() + dynamics_offset, za, z_next, ws.dynamics);
+    dynamics_.forward(params_.data() + dynamics_offset, za, z_next, ws.dynamics, bf16_ ? &bf16_->dynamics : nullptr);
   }
 
   /// r̂ = decoded reward([z, a]); the logits stay in ws.logits.
@@ -234,7 +271,7 @@ class Model {
       noexcept {
     auto za = concat(z, a, ws);
     auto logits = ws.logits.leftCols(z.cols());
-    reward_.forward(params_.data() + reward_offset, za, logits, ws.reward);
+    reward_.forward(params_.data() + reward_offset, za, logits, ws.reward, bf16_ ? &bf16_->reward : nullptr);
     two_hot_.decode_batch(logits, r);
   }
 
@@ -270,7 +307,10 @@ class Model {
     auto second = ws.other.leftCols(n);
     for (int q = 0; q < num_q; ++q) {
       if (q != pair[0] && q != pair[1] && !tracing) continue;
-      value_.forward(members + q * Value::param_count, input, logits, ws.value);
+      // This model's members in bf16 where it computes in bf16; a target copy in fp32.
+      const bool own = bf16_ && members == params_.data() + value_offset;
+      value_.forward(members + q * Value::param_count, input, logits, ws.value,
+                     own ? &bf16_->value[static_cast<std::size_t>(q)] : nullptr);
       two_hot_.decode_batch(logits, member);
       if (logits_out != nullptr) (*logits_out)[q] = logits;
       if (members_out != nullptr) members_out->row(q) = member;
@@ -299,7 +339,7 @@ class Model {
                                       Ref<action_dim>* mean = nullptr, Ref<action_dim>* std = nullptr,
                                       int k = 0) const noexcept {
     auto out = ws.policy_out.leftCols(z.cols());
-    policy_.forward(policy_params(k).data(), z, out, ws.policy);
+    policy_.forward(policy_params(k).data(), z, out, ws.policy, bf16_ ? &bf16_->policy[static_cast<std::size_t>(k)] : nullptr);
     policy_head::sample<action_dim>(kind, out, eps, bounds, action, mean, std);
   }
 
@@ -314,7 +354,7 @@ class Model {
   BMPC_NONBLOCKING void policy_mean(ConstRef<latent_dim> z, Ref<action_dim> mean, Workspace& ws, int k = 0) const
       noexcept {
     auto out = ws.policy_out.leftCols(z.cols());
-    policy_.forward(policy_params(k).data(), z, out, ws.policy);
+    policy_.forward(policy_params(k).data(), z, out, ws.policy, bf16_ ? &bf16_->policy[static_cast<std::size_t>(k)] : nullptr);
     policy_head::mean_action<action_dim>(out, mean);
   }
 
@@ -325,7 +365,8 @@ class Model {
       done.setZero();
       return;
     }
-    termination_.forward(termination_params_.data(), z, done, ws.termination);
+    termination_.forward(termination_params_.data(), z, done, ws.termination,
+                         bf16_ && config_.episodic ? &bf16_->termination : nullptr);
     done = (done.array() > S(0)).template cast<S>().matrix();
   }
 
@@ -388,6 +429,19 @@ class Model {
   nn::Arena<S> params_;
   std::array<nn::Arena<S>, num_policies> policy_params_;
   nn::Arena<S> termination_params_;
+
+  // Every network's W in bf16 (set_precision); null in fp32. A copy of the model gets a
+  // copy of it, so that each converts in place without allocating.
+  struct Bf16Mirror {
+    typename Encoder::Bf16Layers encoder;
+    typename Dynamics::Bf16Layers dynamics;
+    typename Reward::Bf16Layers reward;
+    std::array<typename Value::Bf16Layers, num_q> value;
+    std::array<typename Policy::Bf16Layers, num_policies> policy;
+    typename Termination::Bf16Layers termination;
+  };
+  nn::Precision precision_ = nn::Precision::fp32;
+  nn::DeepCopy<Bf16Mirror> bf16_;
 };
 
 }  // namespace bmpc

@@ -56,13 +56,14 @@ class Linear {
     init_linear(params, params + weight_count, In, Out, rng, is_last, options);
   }
 
-  /// y = W x + b; with a reserved `gemm`, allocates nothing.
-  template <typename S>
+  /// y = W x + b; W x by `product` (a reserved Gemm, which allocates nothing, or a
+  /// Bf16LayerProduct), or by Eigen without one.
+  template <typename S, typename Product = Gemm<S>>
   void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
-               Gemm<S>* gemm = nullptr) const noexcept {
+               Product* product = nullptr) const noexcept {
     y.colwise() = bias(params);
-    if (gemm != nullptr) {
-      gemm->multiply_add(weight(params), x, y);
+    if (product != nullptr) {
+      product->multiply_add(weight(params), x, y);
     } else {
       y.noalias() += weight(params) * x;
     }

@@ -6,13 +6,16 @@
 #include <Eigen/Core>
 #include <array>
 #include <cstddef>
+#include <cstring>
 #include <string>
 #include <tuple>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
 #include "bmpc/core/macros.hpp"
 #include "bmpc/math/random.hpp"
+#include "bmpc/nn/bf16.hpp"
 #include "bmpc/nn/gemm.hpp"
 #include "bmpc/nn/init.hpp"
 #include "bmpc/nn/tensor.hpp"
@@ -110,8 +113,12 @@ class Mlp {
     /// \brief outputs of layers 1, 3, 5, … but the last (same size)
     Arena<S> ping, pong;
     Gemm<S> gemm;  ///< packing buffers for the largest product of this network
+    Bf16Product bf16;  ///< the bf16 products' scratch (reserved for Precision::bf16 only)
     Index capacity = 0;  ///< the most samples one forward may take
   };
+
+  /// Each layer's W in bf16 (empty for a layer without one): what a bf16 forward reads.
+  using Bf16Layers = std::array<Bf16Weights, num_layers>;
 
   /// What a training forward keeps for backward: every activation and each layer's tape.
   struct Tape {
@@ -158,24 +165,40 @@ class Mlp {
     init_layers(params, rng, options, std::make_index_sequence<num_layers>{});
   }
 
-  /// A workspace for inference forwards of up to `capacity` samples (allocates).
-  Workspace make_workspace(Index capacity) const {
+  /// A workspace for inference forwards of up to `capacity` samples (allocates); with
+  /// Precision::bf16 also for bf16 forwards.
+  Workspace make_workspace(Index capacity, Precision precision = Precision::fp32) const {
     Workspace ws;
     ws.capacity = capacity;
     ws.ping.resize(Index{max_hidden_width} * capacity);
     ws.pong.resize(Index{max_hidden_width} * capacity);
     ws.gemm.reserve(max_width, capacity, max_width);
     for (std::size_t i = 0; i < num_layers; ++i) ws.gemm.prepare(widths[i + 1], widths[i]);
+    if (precision == Precision::bf16) {
+      ws.bf16.reserve(max_width, max_width, capacity);
+      for (std::size_t i = 0; i < num_layers; ++i) ws.bf16.prepare(widths[i + 1], widths[i]);
+    }
     return ws;
+  }
+
+  /// Converts every layer's W in `params` to bf16 for `kernel` (by default the one
+  /// choose_bf16_kernel() picks here) into `out`, allocating when `out` is first filled:
+  /// once after the weights change, before bf16 forwards read them.
+  static void to_bf16(const S* params, Bf16Layers& out, Bf16Kernel kernel = choose_bf16_kernel()) {
+    static_assert(std::is_same_v<S, float>, "bmpc::nn::Mlp::to_bf16: bf16 forwards are for float networks");
+    to_bf16_layers(params, out, kernel, std::make_index_sequence<num_layers>{});
   }
 
   /// Inference forward (no dropout, keeps nothing, allocates nothing):
   /// y = net(x) for x.cols() ≤ ws.capacity samples.
+  /// With `bf16` (to_bf16 of `params`) and a workspace made for Precision::bf16, every
+  /// product is a bf16 one (with a workspace made without, fp32 ones).
   BMPC_NONBLOCKING void forward(const S* params, ConstBatchRef<S, in_dim> x,
-                                BatchRef<S, out_dim> y, Workspace& ws) const noexcept {
+                                BatchRef<S, out_dim> y, Workspace& ws,
+                                const Bf16Layers* bf16 = nullptr) const noexcept {
     BMPC_ASSERT(x.cols() <= ws.capacity, "Mlp::forward: batch larger than the workspace");
     BMPC_ASSERT(y.cols() == x.cols(), "Mlp::forward: output and input batch sizes differ");
-    forward_from<0>(params, x, y, ws);
+    forward_from<0>(params, x, y, ws, bf16);
   }
 
   /// Inference forward that allocates its result and scratch (convenience).
@@ -222,17 +245,39 @@ class Mlp {
   }
 
   template <std::size_t I, typename X>
-  void forward_from(const S* params, const X& x, BatchRef<S, out_dim>& y,
-                    Workspace& ws) const noexcept {
+  void forward_from(const S* params, const X& x, BatchRef<S, out_dim>& y, Workspace& ws,
+                    const Bf16Layers* bf16) const noexcept {
     if constexpr (I + 1 == num_layers) {
-      std::get<I>(layers_).template forward<S>(params + offsets[I], x, y, &ws.gemm);
+      layer_forward<I>(params, x, y, ws, bf16);
     } else {
       constexpr int width = widths[I + 1];
       S* buffer = (I % 2 == 0 ? ws.ping : ws.pong).data();
       Eigen::Map<Batch<S, width>> out(buffer, width, x.cols());
-      std::get<I>(layers_).template forward<S>(params + offsets[I], x, out, &ws.gemm);
-      forward_from<I + 1>(params, out, y, ws);
+      layer_forward<I>(params, x, out, ws, bf16);
+      forward_from<I + 1>(params, out, y, ws, bf16);
     }
+  }
+
+  // Layer I's inference forward, its product on the workspace's Gemm or in bf16.
+  template <std::size_t I, typename X, typename Y>
+  void layer_forward(const S* params, const X& x, Y& y, Workspace& ws, const Bf16Layers* bf16) const noexcept {
+    if constexpr (std::is_same_v<S, float>) {
+      // A workspace made without Precision::bf16 has no scratch for it: fp32.
+      if (bf16 != nullptr && !(*bf16)[I].empty() && ws.bf16.fits(widths[I], x.cols())) {
+        Bf16LayerProduct product{&ws.bf16, &(*bf16)[I]};
+        std::get<I>(layers_).template forward<S>(params + offsets[I], x, y, &product);
+        return;
+      }
+    }
+    std::get<I>(layers_).template forward<S>(params + offsets[I], x, y, &ws.gemm);
+  }
+
+  template <std::size_t... I>
+  static void to_bf16_layers(const S* params, Bf16Layers& out, Bf16Kernel kernel, std::index_sequence<I...>) {
+    (LayerAt<I>::for_each_tensor([&](const char* name, Index offset, Index rows, Index cols) {
+       if (std::strcmp(name, "linear.weight") == 0) out[I].assign(params + offsets[I] + offset, rows, cols, kernel);
+     }),
+     ...);
   }
 
   template <std::size_t I>

@@ -77,11 +77,11 @@ class NormedLinear {
     norm_.init(params + ln_offset, rng, is_last, options);
   }
 
-  /// Inference forward, without dropout; with a reserved `gemm`, allocates nothing.
-  template <typename S>
+  /// Inference forward, without dropout; the product as Linear::forward's.
+  template <typename S, typename Product = Gemm<S>>
   void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
-               Gemm<S>* gemm = nullptr) const noexcept {
-    linear_.forward(params, x, y, gemm);
+               Product* product = nullptr) const noexcept {
+    linear_.forward(params, x, y, product);
     // The activation on each column right after its LayerNorm, while it is in the cache.
     norm_.template normalize<S>(params + ln_offset, y, nullptr, [](auto& column, Index) { Act::forward_column(column); });
   }
