@@ -108,6 +108,72 @@ TEST_CASE("lazy reanalyze: every 10th non-pretraining update writes the plans ba
   CHECK((batch.expert_std.col(5).array() == 1.0f).all());
 }
 
+TEST_CASE("an agent in bf16 plans with bf16 weights that follow its updates and loads; its updates stay fp32",
+          "[agent][bf16]") {
+  using Model = TestAgent::Model;
+  AgentConfig config = light_config();
+  config.reanalyze_batch_size = 0;  // no plans inside the updates: they must equal fp32's
+  AgentConfig config16 = config;
+  config16.precision = nn::Precision::bf16;
+  TestAgent a32(config, 2000), a16(config16, 2000);
+  CHECK(a32.model().precision() == nn::Precision::fp32);
+  CHECK(a16.model().precision() == nn::Precision::bf16);
+  fill(a32, 4);
+  fill(a16, 4);
+  for (int i = 0; i < 6; ++i) {
+    a32.update();
+    a16.update();
+  }
+  CHECK(a16.model().model_params() == a32.model().model_params());  // the targets were fp32
+  CHECK(a16.model().policy_params() == a32.model().policy_params());
+
+  // The same plan as a model whose bf16 weights were converted from these weights now,
+  // and another than fp32's.
+  const Observation<4> obs = PointMass{}.reset(3);
+  ThreadPool pool(1);
+  auto plan_with = [&](const Model& model) {
+    Mppi<Model> planner(model, config.planner, pool, 1, 42);
+    return planner.plan(model, obs, {.first_step = true, .noise = Noise::none});
+  };
+  auto converted_now = [](const Model& from) {
+    Model m(from.config());
+    m.copy_parameters_from(from);
+    m.set_precision(nn::Precision::bf16);
+    return m;
+  };
+  const auto plan16 = plan_with(a16.model());
+  CHECK(plan16.mean == plan_with(converted_now(a16.model())).mean);
+  CHECK(plan16.value == plan_with(converted_now(a16.model())).value);
+  const auto plan32 = plan_with(a32.model());
+  CHECK(plan16.value != plan32.value);
+  CHECK(std::abs(plan16.value - plan32.value) < 0.05f * (1.0f + std::abs(plan32.value)));
+  // The agent's own acting, planner and network policy, in bf16.
+  const auto& planned = a16.act(obs, {.first_step = true, .noise = Noise::none});
+  CHECK(planned.action.allFinite());
+  CHECK((planned.action.array().abs() <= 1.0f).all());
+  CHECK(std::isfinite(planned.value));
+  const auto pi16 = a16.act(obs, {.policy = ActingPolicy::network, .first_step = true, .noise = Noise::none}).action;
+  const auto pi32 = a32.act(obs, {.policy = ActingPolicy::network, .first_step = true, .noise = Noise::none}).action;
+  CHECK(pi16 != pi32);
+  CHECK((pi16 - pi32).cwiseAbs().maxCoeff() < 0.05f);
+
+  // A checkpoint of the fp32 agent loaded into a bf16 one: its bf16 weights are the file's.
+  const fs::path dir = temp_dir("bf16");
+  save_training_checkpoint(a32, TrainerConfig{}, RunState{200, 4, 1, 1000}, dir / "agent.bin");
+  TestAgent loaded(config16, 2000);
+  load_training_checkpoint(loaded, dir / "agent.bin");
+  CHECK(loaded.model().precision() == nn::Precision::bf16);
+  CHECK(plan_with(loaded.model()).mean == plan_with(converted_now(a32.model())).mean);
+  fs::remove_all(dir);
+
+  // The setting in configuration text.
+  CHECK(io::config_to_text(config16).find("precision = \"bf16\"") != std::string::npos);
+  AgentConfig parsed;
+  io::config_from_text(io::config_to_text(config16), parsed, "test");
+  CHECK(parsed.precision == nn::Precision::bf16);
+  CHECK_THROWS_AS(io::config_from_text("precision = \"fp16\"\n", parsed, "test"), ConfigError);
+}
+
 TEST_CASE("checkpoints: round trip, wrong sizes, truncation, corruption", "[agent][checkpoint]") {
   const fs::path dir = temp_dir("checkpoint");
   const fs::path file = dir / "agent.bin";

@@ -260,6 +260,7 @@ class Agent {
       ++counter(Counter::skipped_updates);
       restore_if_corrupt();
     }
+    model().refresh_bf16();  // the plans' bf16 weights follow the update (nothing in fp32)
     return info;
   }
 
@@ -298,6 +299,7 @@ class Agent {
   /// generators and the counters are the file's; so is the buffer when it has one.
   void apply_sections(const io::CheckpointReader& in, Staged&& staged) {
     io::read_state(in, *this);
+    model().refresh_bf16();
     if (staged.buffer) buffer_ = std::move(*staged.buffer);
     keep_good_state();
   }
@@ -322,7 +324,7 @@ class Agent {
         own_pool_(pool == nullptr ? std::make_unique<ThreadPool>(1) : nullptr),
         pool_(pool == nullptr ? own_pool_.get() : pool),
         learner_(config_.model, config_.learner, config_.seed),
-        planner_(learner_.model(), config_.planner, *pool_,
+        planner_(in_precision(learner_.model(), config_.precision), config_.planner, *pool_,
                  std::max<Index>(1, Index{config_.reanalyze_batch_size} * config_.reanalyze_horizon),
                  config_.seed + 1),
         buffer_(config_.buffer_capacity),
@@ -330,6 +332,13 @@ class Agent {
         chooser_(learner_.model()) {
     learner_.set_thread_pool(*pool_);
     keep_good_state();
+  }
+
+  // The model set to compute in `precision` before the planner and the chooser make
+  // their workspaces from it.
+  static Model& in_precision(Model& model, nn::Precision precision) {
+    model.set_precision(precision);
+    return model;
   }
 
   template <typename Self, typename V>
@@ -350,6 +359,7 @@ class Agent {
   bool restore_if_corrupt() {
     if (weights_finite()) return false;
     good_.restore(model(), learner_);
+    model().refresh_bf16();
     ++counter(Counter::restored_weights);
     return true;
   }

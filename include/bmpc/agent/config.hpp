@@ -19,6 +19,7 @@
 #include "bmpc/learn/config.hpp"
 #include "bmpc/model/config.hpp"
 #include "bmpc/model/recipe.hpp"
+#include "bmpc/nn/precision.hpp"
 #include "bmpc/planning/config.hpp"
 
 namespace bmpc {
@@ -48,6 +49,10 @@ struct AgentConfig {
   long seed_steps = -1;           ///< -1: max(1000, 5 · episode_length)
   long buffer_capacity = -1;      ///< records; -1: min(1e6, total steps) plus reset records
   std::uint64_t seed = 1;         ///< learner generator seed; planner seed + 1, agent seed + 2
+  /// The products of acting and reanalysis (the planner's model calls and the network
+  /// policy's): fp32, or bf16 with the weights rounded after every update (nn/bf16.hpp).
+  /// The update itself is fp32 either way.
+  nn::Precision precision = nn::Precision::fp32;
   /// Training across processes (docs/distributed.md): updates between the checks that
   /// every rank holds the same weights; 0: never.
   long weight_check_every = 1000;
@@ -68,6 +73,7 @@ struct AgentConfig {
     v.field("seed_steps", seed_steps, "random-action steps before the first update; -1: max(1000, 5 x episode length)");
     v.field("buffer_capacity", buffer_capacity, "replay buffer records; -1: the run's steps (at most 1e6) plus resets");
     v.field("seed", seed, "seed of the learner (planner: seed + 1, agent: seed + 2)");
+    v.field("precision", precision, "products of the plans and the acting network policy: fp32 or bf16 (the update stays fp32)");
     v.field("weight_check_every", weight_check_every,
             "updates between the checks that every rank holds the same weights (several processes; 0: never)");
   }

@@ -82,6 +82,7 @@ void train_together(Agent<D>& agent, Communicator& comm) {
   agent.learner().set_communicator(comm);
   agent.model().visit_state(detail::BroadcastTrainable{comm});
   agent.learner().visit_state(detail::BroadcastTrainable{comm});
+  agent.model().refresh_bf16();
   agent.keep_good_state();
   check_same_weights(agent, comm);
 }

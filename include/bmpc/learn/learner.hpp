@@ -417,7 +417,8 @@ class Learner {
   // The terms on one shard's columns.
   void td_targets_on(Shard& sh, const TrainingBatch<D, S>& batch, const Batch<action_dim>& eps, MemberPair pair) {
     const Index columns = (batch.horizon + 1) * batch.size;
-    if (sh.ws.capacity < columns) sh.ws = model_.make_workspace(columns);
+    // The targets are computed in fp32 whatever precision the model acts in.
+    if (sh.ws.capacity < columns) sh.ws = model_.make_workspace(columns, nn::Precision::fp32);
     TdTerm::forward(model_, target_value_.data(), config_, batch, eps, pair, sh.trace, sh.td, sh.ws);
   }
   ModelLosses<S> model_forward_on(Shard& sh, const TrainingBatch<D, S>& batch) {

@@ -236,16 +236,20 @@ class Model {
 
   // ---------------------------------------------------------------- inference
 
-  /// A Workspace for calls of at most `capacity` samples.
-  Workspace make_workspace(Index capacity) const {
+  /// A Workspace for calls of at most `capacity` samples, computing in precision().
+  Workspace make_workspace(Index capacity) const { return make_workspace(capacity, precision_); }
+
+  /// A Workspace for calls of at most `capacity` samples whose products are computed in
+  /// `precision` (fp32 whatever the model's precision: the learner's targets).
+  Workspace make_workspace(Index capacity, nn::Precision precision) const {
     Workspace ws;
     ws.capacity = capacity;
-    ws.encoder = encoder_.make_workspace(capacity, precision_);
-    ws.dynamics = dynamics_.make_workspace(capacity, precision_);
-    ws.reward = reward_.make_workspace(capacity, precision_);
-    ws.value = value_.make_workspace(capacity, precision_);
-    ws.policy = policy_.make_workspace(capacity, precision_);
-    if (config_.episodic) ws.termination = termination_.make_workspace(capacity, precision_);
+    ws.encoder = encoder_.make_workspace(capacity, precision);
+    ws.dynamics = dynamics_.make_workspace(capacity, precision);
+    ws.reward = reward_.make_workspace(capacity, precision);
+    ws.value = value_.make_workspace(capacity, precision);
+    ws.policy = policy_.make_workspace(capacity, precision);
+    if (config_.episodic) ws.termination = termination_.make_workspace(capacity, precision);
     ws.za.resize(za_dim, capacity);
     ws.logits.resize(num_bins, capacity);
     ws.policy_out.resize(2 * D.action, capacity);

@@ -23,6 +23,7 @@
 #include "bmpc/core/macros.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/gemm.hpp"
+#include "bmpc/nn/precision.hpp"
 #include "bmpc/nn/tensor.hpp"
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
@@ -305,12 +306,6 @@ struct Bf16LayerProduct {
                 "Bf16LayerProduct: columns of contiguous values");
     product->multiply_add(*weights, x.data(), x.colStride(), x.cols(), y.data(), y.colStride());
   }
-};
-
-/// The precision of an inference forward's products.
-enum class Precision {
-  fp32,  ///< fp32 weights and activations (the default)
-  bf16,  ///< bf16 weights and product inputs, fp32 sums (nn/bf16.hpp)
 };
 
 /// The bound within which the hardware and emulated products of one element agree: the
