@@ -141,11 +141,15 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
     PASS_REGULAR_EXPRESSION "step 1000/1000.*final evaluation: MPC policy [0-9.]+ ± [0-9.]+, network policy")
   add_test(NAME "bmpc-eval: checkpoint" COMMAND bmpc-eval ${run_dir}/checkpoint.bin --episodes 1 --threads 1)
   set_tests_properties("bmpc-eval: checkpoint" PROPERTIES FIXTURES_REQUIRED dmc_run
-    PASS_REGULAR_EXPRESSION "at step 500 \\(pendulum-swingup, preset cpu\\): 1 episodes per policy.*MPC policy: returns [0-9.]+.*MPC policy: mean [0-9.]+, std 0.0, 95% CI \\[[0-9.]+, [0-9.]+\\] over 1 episodes.*network policy: mean [0-9.]+")
+    PASS_REGULAR_EXPRESSION "at step 500 \\(pendulum-swingup, preset cpu, fp32\\): 1 episodes per policy.*MPC policy: returns [0-9.]+.*MPC policy: mean [0-9.]+, std 0.0, 95% CI \\[[0-9.]+, [0-9.]+\\] over 1 episodes.*network policy: mean [0-9.]+")
   # Two episodes of the network policy into JSON and into CSV, checked by Python's parsers.
   add_test(NAME "bmpc-eval: returns as JSON and CSV" COMMAND bash -c
-    "$<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 2 --policy network --threads 1 --out ${run_dir}/eval.json && $<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 2 --policy mpc --threads 1 --out ${run_dir}/eval.csv && python3 -c \"import csv, json; j = json.load(open('${run_dir}/eval.json')); n = j['policies']['network']; assert j['task'] == 'pendulum-swingup' and j['step'] == 500 and len(n['returns']) == 2 and n['ci95'][0] <= n['mean'] <= n['ci95'][1] and 'mpc' not in j['policies']; rows = list(csv.DictReader(open('${run_dir}/eval.csv'))); assert [r['policy'] for r in rows] == ['mpc', 'mpc'] and [r['episode'] for r in rows] == ['0', '1']; print('PASS')\"")
+    "$<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 2 --policy network --threads 1 --out ${run_dir}/eval.json && $<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 2 --policy mpc --threads 1 --out ${run_dir}/eval.csv && python3 -c \"import csv, json; j = json.load(open('${run_dir}/eval.json')); n = j['policies']['network']; assert j['task'] == 'pendulum-swingup' and j['step'] == 500 and len(n['returns']) == 2 and n['ci95'][0] <= n['mean'] <= n['ci95'][1] and 'mpc' not in j['policies'] and j['precision'] == 'fp32'; rows = list(csv.DictReader(open('${run_dir}/eval.csv'))); assert [r['policy'] for r in rows] == ['mpc', 'mpc'] and [r['episode'] for r in rows] == ['0', '1']; print('PASS')\"")
   set_tests_properties("bmpc-eval: returns as JSON and CSV" PROPERTIES FIXTURES_REQUIRED dmc_run PASS_REGULAR_EXPRESSION "PASS")
+  # Both policies with bf16 products (the emulated or the AVX512-BF16 kernel, whichever this CPU takes).
+  add_test(NAME "bmpc-eval: both policies in bf16" COMMAND bash -c
+    "$<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 1 --threads 1 --precision bf16 --out ${run_dir}/eval-bf16.json && python3 -c \"import json, math; j = json.load(open('${run_dir}/eval-bf16.json')); assert j['precision'] == 'bf16' and all(math.isfinite(p['mean']) for p in j['policies'].values()) and len(j['policies']) == 2; print('PASS')\"")
+  set_tests_properties("bmpc-eval: both policies in bf16" PROPERTIES FIXTURES_REQUIRED dmc_run PASS_REGULAR_EXPRESSION "PASS")
   add_test(NAME "bmpc-eval: checkpoint of another task" COMMAND bmpc-eval ${run_dir}/checkpoint.bin
     --task acrobot-swingup --preset cpu)
   set_tests_properties("bmpc-eval: checkpoint of another task" PROPERTIES FIXTURES_REQUIRED dmc_run

@@ -221,6 +221,8 @@ inline void add_eval_options(CLI::App& app, EvalOptions& o) {
       ->capture_default_str()->check(CLI::IsMember({"mpc", "network", "both"}));
   app.add_option("--seed", o.seed, "seed of the evaluation episodes and the planner")->capture_default_str()
       ->check(kNonNegative);
+  app.add_option("--precision", o.precision, "products of both policies: fp32 or bf16 (docs/performance.md, Kernels)")
+      ->capture_default_str()->check(CLI::IsMember({"fp32", "bf16"}));
   app.add_option("--out", o.out, "write per-episode returns and summaries: FILE.json as JSON, otherwise CSV");
   app.add_option("--video", o.video.dir, "write a video of every episode into this folder (<policy>-episode<k>.mp4)")
       ->group("video");

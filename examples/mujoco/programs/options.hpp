@@ -68,6 +68,7 @@ struct EvalOptions {
   int episodes = 10;
   int threads = 2;
   long seed = 1;
+  std::string precision = "fp32";  // of both policies' products: fp32 or bf16
   long step = -1;  // the training step the file was written at (-1: not recorded)
   std::filesystem::path out;  // per-episode returns and summaries: .json, otherwise CSV
   VideoOptions video;         // --video, --filmstrip and the camera's settings

@@ -19,7 +19,7 @@ struct PolicyReturns {
 };
 
 struct EvalReport {
-  std::string checkpoint, task, preset;
+  std::string checkpoint, task, preset, precision;
   long step = -1;  // the training step the file was written at (-1: not recorded)
   long seed = 1;
   std::vector<PolicyReturns> policies;
@@ -59,7 +59,8 @@ inline void write_report(const EvalReport& r, const std::filesystem::path& path)
   std::string text;
   if (path.extension() == ".json") {
     text = "{\n  \"checkpoint\": " + detail::json_string(r.checkpoint) + ",\n  \"task\": " + detail::json_string(r.task) +
-           ",\n  \"preset\": " + detail::json_string(r.preset) + ",\n  \"step\": " + std::to_string(r.step) +
+           ",\n  \"preset\": " + detail::json_string(r.preset) + ",\n  \"precision\": " +
+           detail::json_string(r.precision) + ",\n  \"step\": " + std::to_string(r.step) +
            ",\n  \"seed\": " + std::to_string(r.seed) + ",\n  \"policies\": {";
     for (std::size_t p = 0; p < r.policies.size(); ++p) {
       const auto& policy = r.policies[p];

@@ -175,19 +175,21 @@ int evaluate(const EvalOptions& o) {
   using Env = dmc::DmcEnv<Obs, Act>;
   Env env = dmc::make_dmc_env<Obs, Act>(o.task);
   auto file = bmpc::load_model<D>(o.checkpoint);
-  bmpc::Policy<D> policy(file.model);
+  const auto precision = o.precision == "bf16" ? bmpc::nn::Precision::bf16 : bmpc::nn::Precision::fp32;
+  file.model.set_precision(precision);  // before the planner makes its workspaces
+  bmpc::Policy<D> policy(file.model, precision);
   bmpc::ThreadPool pool(o.threads);
   bmpc::Mppi planner(file.model, file.config.planner, pool, 1, static_cast<std::uint64_t>(o.seed));
   std::printf("%s", o.checkpoint.c_str());
   if (o.step >= 0) std::printf(" at step %ld", o.step);
-  std::printf(" (%s, preset %s): %d episodes per policy, seed %ld\n", o.task.c_str(), o.preset.c_str(), o.episodes,
-              o.seed);
+  std::printf(" (%s, preset %s, %s): %d episodes per policy, seed %ld\n", o.task.c_str(), o.preset.c_str(),
+              o.precision.c_str(), o.episodes, o.seed);
   std::unique_ptr<EpisodeRecorder> recorder;
   if (o.video.any()) {
     recorder = std::make_unique<EpisodeRecorder>(o.video, env.inner().task().physics(), dmc::task_info(o.task).sub_steps,
                                                  dmc::kActionRepeat, dmc::kAgentStepsPerEpisode);
   }
-  EvalReport report{o.checkpoint.string(), o.task, o.preset, o.step, o.seed, {}};
+  EvalReport report{o.checkpoint.string(), o.task, o.preset, o.precision, o.step, o.seed, {}};
   if (o.policy != "network") {
     report.policies.push_back({"mpc", evaluate_episodes(env, o.episodes, o.seed, [&](const bmpc::Observation<Obs>& obs, bool first) {
                                  return &planner.plan(file.model, obs, {.first_step = first, .noise = bmpc::Noise::none}).action;
