@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <catch2/catch.hpp>
+#include <limits>
 
 #include "bmpc/nn/gemm.hpp"
 
@@ -54,6 +55,40 @@ TEMPLATE_TEST_CASE("Gemm::multiply_add matches Eigen's product", "[nn]", float, 
   gemm.multiply_add(w, x_view, y_view);
   CHECK((big_y.topRows(m) - expected).cwiseAbs().maxCoeff() <= tolerance * S(k));
   CHECK(big_y.bottomRows(2).isZero());
+}
+
+TEMPLATE_TEST_CASE("Gemm::multiply_add_transposed gives y + W xᵀ, whole and in tiles", "[nn]", float, double) {
+  using S = TestType;
+  using Matrix = Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>;
+  // {m, k, n, tile KiB (0: the default)}: W m × k, x n × k, y m × n.
+  const auto [m, k, n, tile_kib] = GENERATE(table<Index, Index, Index, Index>({
+      {96, 150, 64, 0},    // one panel of y's columns
+      {65, 300, 150, 0},   // two panels and 22 columns left over
+      {384, 512, 384, 256}, // W cut into tiles
+      {80, 40, 24, 0},     // fewer columns than a panel: Eigen's (x's 24 rows cannot hold one)
+  }));
+  const Matrix w = Matrix::Random(m, k), x = Matrix::Random(n, k), y0 = Matrix::Random(m, n);
+  const Matrix expected = y0 + w * x.transpose();
+  const S tolerance = std::is_same_v<S, float> ? S(1e-5) : S(1e-12);
+  Gemm<S> gemm;
+  gemm.prepare_transposed(m, k, n, tile_kib > 0 ? tile_kib * 1024 : Gemm<S>::default_tile_bytes());
+  INFO("m " << m << ", k " << k << ", n " << n);
+  CHECK((gemm.tiles_transposed(m, k, n) > 0) == (Gemm<S>::accelerated() && n >= Gemm<S>::kPanel));
+  if (tile_kib > 0 && Gemm<S>::accelerated()) CHECK(gemm.tiles_transposed(m, k, n) > 1);
+  CHECK(gemm.tiles(m, k) == 0);  // the plain product of the same W is another plan
+  Matrix y = y0;
+  gemm.multiply_add_transposed(w, x, y);
+  CHECK((y - expected).cwiseAbs().maxCoeff() <= tolerance * S(k));
+}
+
+TEST_CASE("transpose_into copies the transpose, whole blocks and edges", "[nn]") {
+  using Matrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic>;
+  const auto [m, n] = GENERATE(table<Index, Index>({{64, 48}, {70, 37}, {5, 130}, {16, 16}, {3, 2}}));
+  const Matrix src = Matrix::Random(m, n);
+  Matrix dst = Matrix::Constant(n, m, std::numeric_limits<float>::quiet_NaN());
+  transpose_into(src, dst);
+  INFO("m " << m << ", n " << n);
+  CHECK(dst == src.transpose());
 }
 
 TEMPLATE_TEST_CASE("Gemm cuts large weights into tiles and gives the same product", "[nn]", float, double) {

@@ -58,6 +58,58 @@ TEST_CASE("inference and training forwards agree without dropout", "[nn][mlp]") 
   }
 }
 
+TEST_CASE("a training forward and backward compute on the tape's Gemm what Eigen's products give", "[nn][mlp]") {
+  // Widths past one panel of columns, so the accelerated kernels run where the build has
+  // them (for W x, Wᵀ d and d xᵀ), and a column count with a leftover for Eigen.
+  using L0 = NormedLinear<70, 96>;
+  using L1 = NormedLinear<96, 80>;
+  using L2 = Linear<80, 65>;
+  using Net = Mlp<double, L0, L1, L2>;
+  Net net;
+  Rng rng(3);
+  Arena<double> p = Net::make_arena();
+  net.init(p.data(), rng);
+  const Index n = 150;
+  Batch<double, 70> x(70, n);
+  Batch<double, 65> dy(65, n);
+  test::fill_normal(x, rng);
+  test::fill_normal(dy, rng);
+
+  Net::Tape tape;
+  const Batch<double, 65> y = net.forward_train(p.data(), x, tape, rng);
+  Arena<double> g = Net::make_arena();
+  Batch<double, 70> dx(70, n);
+  net.backward(p.data(), tape, dy, g.data(), dx);
+  const bool accelerated = Gemm<double>::accelerated();
+  CHECK((tape.products.gemm.tiles(96, 70) > 0) == accelerated);  // W x
+  CHECK((tape.products.gemm.tiles_transposed(65, n, 80) > 0) == accelerated);  // dW += d xᵀ
+  CHECK((tape.products.gemm.tiles(80, 65) > 0) == accelerated);  // dx = Wᵀ d
+
+  // The same layer by layer, every product by Eigen.
+  L0::Tape<double> t0;
+  L1::Tape<double> t1;
+  L2::Tape<double> t2;
+  Batch<double, 96> h0(96, n), d0(96, n);
+  Batch<double, 80> h1(80, n), d1(80, n);
+  Batch<double, 65> out(65, n);
+  net.layer<0>().forward_train<double>(p.data() + Net::offsets[0], x, h0, t0, rng);
+  net.layer<1>().forward_train<double>(p.data() + Net::offsets[1], h0, h1, t1, rng);
+  net.layer<2>().forward_train<double>(p.data() + Net::offsets[2], h1, out, t2, rng);
+  Arena<double> g_ref = Net::make_arena();
+  Batch<double, 70> dx_ref(70, n);
+  BatchRef<double, 80> d1_ref(d1);
+  BatchRef<double, 96> d0_ref(d0);
+  BatchRef<double, 70> dx_ref_ref(dx_ref);
+  net.layer<2>().backward<double>(p.data() + Net::offsets[2], h1, out, t2, dy, g_ref.data() + Net::offsets[2], &d1_ref);
+  net.layer<1>().backward<double>(p.data() + Net::offsets[1], h0, h1, t1, d1, g_ref.data() + Net::offsets[1], &d0_ref);
+  net.layer<0>().backward<double>(p.data() + Net::offsets[0], x, h0, t0, d0, g_ref.data() + Net::offsets[0], &dx_ref_ref);
+
+  auto close = [](const auto& a, const auto& b) { return (a - b).cwiseAbs().maxCoeff() <= 1e-12 * (1.0 + b.cwiseAbs().maxCoeff()); };
+  CHECK(close(y, out));
+  CHECK(close(g, g_ref));
+  CHECK(close(dx, dx_ref));
+}
+
 namespace {
 // TD-MPC2's 5M dynamics net at 6 actions: 518 → 512 → 512 → 512 (SimNorm).
 using Dynamics5M = Mlp<float, NormedLinear<518, 512>, NormedLinear<512, 512>,

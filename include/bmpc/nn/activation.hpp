@@ -11,6 +11,7 @@
 
 #include "bmpc/core/macros.hpp"
 #include "bmpc/math/random.hpp"
+#include "bmpc/nn/gemm.hpp"
 #include "bmpc/nn/init.hpp"
 #include "bmpc/nn/tensor.hpp"
 
@@ -39,7 +40,8 @@ struct Identity {
 /// Uses tanh(log(1 + eˣ)) = n / (n + 2) with n = eˣ(eˣ + 2), exact up to rounding; for
 /// x > 20 that ratio is 1 in double precision, so eˣ is capped there to avoid inf / inf.
 struct Mish {
-  /// Backward reads the activation's input.
+  /// Backward reads the activation's input (a NormedLinear keeps mish' of it instead:
+  /// forward_column_with_slope).
   static constexpr bool needs_input = true;
   /// Any width is accepted: always true.
   template <int Width>
@@ -59,6 +61,20 @@ struct Mish {
   template <typename Col>
   BMPC_FLATTEN static void forward_column(Col& a) noexcept {
     apply<Eigen::Array<typename Col::Scalar, Col::RowsAtCompileTime, 1>>(a);
+  }
+
+  /// forward_column, also writing mish'(x) of each x of the column into `slope` (what
+  /// a training forward keeps for backward): one exponential for both, and the same
+  /// arithmetic as forward and backward.
+  template <typename Col, typename Slope>
+  BMPC_FLATTEN static void forward_column_with_slope(Col& a, Slope&& slope) noexcept {
+    using S = typename Col::Scalar;
+    using Tmp = Eigen::Array<S, Col::RowsAtCompileTime, 1>;
+    const Tmp e = a.min(S(20)).exp();
+    const Tmp n = e * (e + S(2));
+    const Tmp t = n / (n + S(2));
+    slope = t + a * (S(1) - t * t) * (e / (e + S(1)));
+    a = a * n / (n + S(2));
   }
 
   /// d ← d ⊙ mish'(in), mish'(x) = t + x (1 - t²) σ(x), t = tanh(softplus(x)).
@@ -192,7 +208,7 @@ class Activation {
   /// Same as forward: nothing to record, no randomness.
   template <typename S>
   void forward_train(const S* params, ConstBatchRef<S, Width> x, BatchRef<S, Width> y,
-                     Tape<S>& /*tape*/, Rng& /*rng*/) const {
+                     Tape<S>& /*tape*/, Rng& /*rng*/, TrainingProducts<S>* /*products*/ = nullptr) const {
     forward(params, x, y);
   }
 
@@ -200,7 +216,7 @@ class Activation {
   template <typename S>
   void backward(const S* /*params*/, ConstBatchRef<S, Width> x, ConstBatchRef<S, Width> y,
                 Tape<S>& /*tape*/, ConstBatchRef<S, Width> dy, S* /*grads*/,
-                BatchRef<S, Width>* dx) const {
+                BatchRef<S, Width>* dx, TrainingProducts<S>* /*products*/ = nullptr) const {
     if (dx == nullptr) return;
     *dx = dy;
     Act::backward(x, y, *dx);

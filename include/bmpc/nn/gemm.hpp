@@ -1,6 +1,6 @@
 #pragma once
 /// \file
-/// \brief The one place that decides how a layer's inference product is computed.
+/// \brief The one place that decides how a layer's products are computed.
 ///
 /// Two kernels: Eigen's GEMM (the portable path) and, where the build defines
 /// BMPC_WITH_LIBXSMM (CMake option BMPC_KERNELS, docs/performance.md "Kernels"),
@@ -79,24 +79,33 @@ class Gemm {
 
   /// Plans the accelerated product of an m × k matrix and keeps it in this object: W is
   /// cut into tiles of at most `tile_bytes` (default_tile_bytes()) and a kernel is
-  /// generated for each tile shape. A no-op on the Eigen path, for a shape already kept,
-  /// once kMaxShapes shapes are kept, or when W would need more than kMaxTiles tiles.
+  /// generated for each tile shape. A no-op on the Eigen path, for a shape already kept
+  /// and once kMaxShapes shapes are kept; a shape that cannot be planned (more than
+  /// kMaxTiles tiles, or no kernel) is kept as Eigen's, so that it is not tried again.
   /// Call it at construction for every layer shape: multiply_add() only looks the plan up
   /// here, so it neither allocates nor takes libxsmm's registry lock.
   /// A shape already kept keeps its first plan.
   void prepare(Index m, Index k, Index tile_bytes = default_tile_bytes()) noexcept {
-    if (find(m, k) != nullptr || num_shapes_ == kMaxShapes || m <= 0 || k <= 0) return;
-    Shape shape{m, k};
-    if (plan(shape, std::max<Index>(tile_bytes, 1))) shapes_[num_shapes_++] = shape;
+    prepare_shape(m, k, 0, tile_bytes);
   }
-  /// Shapes one Gemm keeps plans for (a network has a few layers).
-  static constexpr int kMaxShapes = 8;
+  /// Plans multiply_add_transposed() of an m × k W and an n × k x, as prepare() does.
+  void prepare_transposed(Index m, Index k, Index n, Index tile_bytes = default_tile_bytes()) noexcept {
+    if (n > 0) prepare_shape(m, k, n, tile_bytes);
+  }
+  /// Shapes one Gemm keeps plans for (a network's layers, and in training their
+  /// backward's shapes too).
+  static constexpr int kMaxShapes = 16;
   /// Tiles one shape may be cut into.
   static constexpr int kMaxTiles = 16;
   /// How many kernel tiles the product of a prepared m × k matrix runs on (0: it goes
   /// through Eigen's kernel).
   int tiles(Index m, Index k) const noexcept {
-    const Shape* shape = find(m, k);
+    const Shape* shape = find(m, k, 0);
+    return shape != nullptr ? shape->count : 0;
+  }
+  /// The same for a product of W (m × k) and the transpose of an n × k x.
+  int tiles_transposed(Index m, Index k, Index n) const noexcept {
+    const Shape* shape = n > 0 ? find(m, k, n) : nullptr;
     return shape != nullptr ? shape->count : 0;
   }
 
@@ -118,7 +127,7 @@ class Gemm {
       // Contiguous operands only (the layers' batches and weights are): the kernel is
       // made for leading dimensions m, k and m.
       if (n >= kPanel && w.outerStride() == m && x.outerStride() == k && y.outerStride() == m) {
-        if (const Shape* shape = find(m, k)) {
+        if (const Shape* shape = find(m, k, 0); shape != nullptr && shape->count > 0) {
           done = n / kPanel * kPanel;
           for (int t = 0; t < shape->count; ++t) {
             const Tile& tile = shape->tiles[t];
@@ -140,6 +149,34 @@ class Gemm {
     }
   }
 
+  /// y += W xᵀ without copying xᵀ. W: m × k, x: n × k, y: m × n, all contiguous and
+  /// column-major: a layer's weight gradient d xᵀ. On the accelerated path the kernel
+  /// reads x transposed (prepare_transposed); otherwise, and for the columns of y left
+  /// over after whole panels, Eigen's product.
+  template <typename W, typename X, typename Y>
+  void multiply_add_transposed(const W& w, const X& x, Y& y) noexcept {
+    const Index m = w.rows(), k = w.cols(), n = x.rows();
+    BMPC_ASSERT(x.cols() == k && y.rows() == m && y.cols() == n, "Gemm: shapes do not match");
+    constexpr bool column_major = !W::IsRowMajor && !X::IsRowMajor && !Y::IsRowMajor;
+    Index done = 0;
+    if constexpr (accelerated() && column_major) {
+      if (n >= kPanel && w.outerStride() == m && x.outerStride() == n && y.outerStride() == m) {
+        if (const Shape* shape = find(m, k, n); shape != nullptr && shape->count > 0) {
+          done = n / kPanel * kPanel;
+          for (int t = 0; t < shape->count; ++t) {
+            const Tile& tile = shape->tiles[t];
+            const S* w_tile = w.data() + tile.col * m + tile.row;
+            for (Index j = 0; j < done; j += kPanel) {
+              tile.f(w_tile, x.data() + tile.col * n + j, y.data() + j * m + tile.row);
+            }
+          }
+        }
+      }
+    }
+    if (done == n) return;
+    y.rightCols(n - done).noalias() += w * x.bottomRows(n - done).transpose();
+  }
+
  private:
   template <typename W, typename X, typename Y>
   void eigen_multiply_add(const W& w, const X& x, Y& y) noexcept {
@@ -157,16 +194,17 @@ class Gemm {
 #if defined(BMPC_WITH_LIBXSMM)
   using KernelFn = std::conditional_t<std::is_same_v<S, float>, libxsmm_smmfunction, libxsmm_dmmfunction>;
   // y(rows × kPanel) += W(rows × depth) x(depth × kPanel), column-major, leading
-  // dimensions m, k and m: the tile works on the operands in place.
-  static KernelFn generate(Index rows, Index depth, Index m, Index k) noexcept {
+  // dimensions m, k and m: the tile works on the operands in place. With n_t > 0, x is
+  // read transposed from an n_t × k matrix (leading dimension n_t).
+  static KernelFn generate(Index rows, Index depth, Index m, Index k, Index n_t) noexcept {
     if constexpr (!accelerated()) {
       return nullptr;
     } else {
       const libxsmm_blasint mm = static_cast<libxsmm_blasint>(rows), nn = static_cast<libxsmm_blasint>(kPanel),
                             kk = static_cast<libxsmm_blasint>(depth), lda = static_cast<libxsmm_blasint>(m),
-                            ldb = static_cast<libxsmm_blasint>(k);
+                            ldb = static_cast<libxsmm_blasint>(n_t > 0 ? n_t : k);
       const S alpha = 1, beta = 1;
-      const int flags = LIBXSMM_GEMM_FLAG_NONE, prefetch = LIBXSMM_PREFETCH_NONE;
+      const int flags = n_t > 0 ? LIBXSMM_GEMM_FLAG_TRANS_B : LIBXSMM_GEMM_FLAG_NONE, prefetch = LIBXSMM_PREFETCH_NONE;
       if constexpr (std::is_same_v<S, float>) {
         return libxsmm_smmdispatch(mm, nn, kk, &lda, &ldb, &lda, &alpha, &beta, &flags, &prefetch);
       } else {
@@ -176,7 +214,7 @@ class Gemm {
   }
 #else
   using KernelFn = void (*)(const S*, const S*, S*);
-  static KernelFn generate(Index, Index, Index, Index) noexcept { return nullptr; }
+  static KernelFn generate(Index, Index, Index, Index, Index) noexcept { return nullptr; }
 #endif
 
   struct Tile {
@@ -185,6 +223,7 @@ class Gemm {
   };
   struct Shape {
     Index m = 0, k = 0;
+    Index n_t = 0;  // 0: y += W x; > 0: y += W xᵀ with x of n_t rows
     std::array<Tile, kMaxTiles> tiles{};
     int count = 0;
   };
@@ -211,7 +250,7 @@ class Gemm {
       for (Index row = 0; row < m; row += rows) {
         for (Index col = 0; col < k; col += depth) {
           if (shape.count == kMaxTiles) return false;
-          const KernelFn f = generate(std::min(rows, m - row), std::min(depth, k - col), m, k);
+          const KernelFn f = generate(std::min(rows, m - row), std::min(depth, k - col), m, k, shape.n_t);
           if (f == nullptr) return false;
           shape.tiles[shape.count++] = {row, col, f};
         }
@@ -220,11 +259,18 @@ class Gemm {
     }
   }
 
-  const Shape* find(Index m, Index k) const noexcept {
+  const Shape* find(Index m, Index k, Index n_t) const noexcept {
     for (int i = 0; i < num_shapes_; ++i) {
-      if (shapes_[i].m == m && shapes_[i].k == k) return &shapes_[i];
+      if (shapes_[i].m == m && shapes_[i].k == k && shapes_[i].n_t == n_t) return &shapes_[i];
     }
     return nullptr;
+  }
+
+  void prepare_shape(Index m, Index k, Index n_t, Index tile_bytes) noexcept {
+    if (!accelerated() || find(m, k, n_t) != nullptr || num_shapes_ == kMaxShapes || m <= 0 || k <= 0) return;
+    Shape shape{m, k, n_t};
+    if (!plan(shape, std::max<Index>(tile_bytes, 1))) shape.count = 0;  // kept: Eigen's, not planned again
+    shapes_[num_shapes_++] = shape;
   }
 
   std::array<Shape, kMaxShapes> shapes_{};
@@ -232,6 +278,39 @@ class Gemm {
 
   std::unique_ptr<Blocking> blocking_;
   Index max_rows_ = 0, max_cols_ = 0, max_depth_ = 0;
+};
+
+/// dst = srcᵀ in 16 × 16 blocks (a block of each fits the registers; Eigen's own
+/// transposing copy runs along a column of dst, a strided read per element, and is
+/// about 4× slower at the layers' sizes). dst must be src.cols() × src.rows().
+template <typename Src, typename Dst>
+void transpose_into(const Src& src, Dst&& dst) noexcept {
+  constexpr Index b = 16;
+  const Index m = src.rows(), n = src.cols();
+  BMPC_ASSERT(dst.rows() == n && dst.cols() == m, "transpose_into: shapes do not match");
+  const Index m_whole = m / b * b, n_whole = n / b * b;
+  for (Index j = 0; j < n_whole; j += b) {
+    for (Index i = 0; i < m_whole; i += b) dst.template block<b, b>(j, i) = src.template block<b, b>(i, j).transpose();
+  }
+  if (m_whole < m) dst.rightCols(m - m_whole) = src.bottomRows(m - m_whole).transpose();
+  if (n_whole < n) dst.bottomRows(n - n_whole).leftCols(m_whole) = src.rightCols(n - n_whole).topRows(m_whole).transpose();
+}
+
+/// \brief What one thread's training forwards and backwards compute their products
+/// with: a Gemm, whose kernels are made on a shape's first use (allocating then), and
+/// the scratch of the copy of Wᵀ that turns dx = Wᵀ d into a y += W x product.
+/// \tparam S scalar type
+template <typename S>
+struct TrainingProducts {
+  Gemm<S> gemm;  ///< W x, Wᵀ d and d xᵀ
+
+  /// A rows × cols view of the scratch for Wᵀ, grown when too small: the layers of a
+  /// network share it without reallocating.
+  Eigen::Map<DynamicMatrix<S>> scratch(Index rows, Index cols) {
+    if (buffer.size() < rows * cols) buffer.resize(rows * cols);
+    return {buffer.data(), rows, cols};
+  }
+  DynamicVector<S> buffer;  ///< the scratch of scratch()
 };
 
 }  // namespace bmpc::nn

@@ -9,6 +9,7 @@
 
 #include "bmpc/core/macros.hpp"
 #include "bmpc/math/random.hpp"
+#include "bmpc/nn/gemm.hpp"
 #include "bmpc/nn/init.hpp"
 #include "bmpc/nn/tensor.hpp"
 
@@ -113,7 +114,7 @@ class LayerNorm {
   /// y = LayerNorm(x), keeping in `tape` what backward needs.
   template <typename S>
   void forward_train(const S* params, ConstBatchRef<S, Width> x, BatchRef<S, Width> y,
-                     Tape<S>& tape, Rng& /*rng*/) const {
+                     Tape<S>& tape, Rng& /*rng*/, TrainingProducts<S>* /*products*/ = nullptr) const {
     tape.xhat.resize(Width, x.cols());
     tape.rstd.resize(1, x.cols());
     y = x;
@@ -124,7 +125,7 @@ class LayerNorm {
   template <typename S>
   void backward(const S* params, ConstBatchRef<S, Width> /*x*/, ConstBatchRef<S, Width> /*y*/,
                 Tape<S>& tape, ConstBatchRef<S, Width> dy, S* grads,
-                BatchRef<S, Width>* dx) const {
+                BatchRef<S, Width>* dx, TrainingProducts<S>* /*products*/ = nullptr) const {
     if (dx != nullptr) {
       *dx = dy;
       backpropagate<S>(params, tape, *dx, grads);

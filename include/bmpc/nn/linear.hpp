@@ -69,11 +69,26 @@ class Linear {
     }
   }
 
-  /// Same as forward: nothing to record, no randomness.
+  /// Same as forward, W x on `products` when given: nothing to record, no randomness.
   template <typename S>
   void forward_train(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
-                     Tape<S>& /*tape*/, Rng& /*rng*/) const {
-    forward(params, x, y);
+                     Tape<S>& /*tape*/, Rng& /*rng*/, TrainingProducts<S>* products = nullptr) const {
+    train_product(params, x, y, products);
+  }
+
+  /// y = W x + b on `products`' Gemm (its kernel for this shape made here on first use),
+  /// or by Eigen without it: a training forward's product.
+  template <typename S>
+  static void train_product(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
+                            TrainingProducts<S>* products) {
+    if (products == nullptr) {
+      y.colwise() = bias(params);
+      y.noalias() += weight(params) * x;
+      return;
+    }
+    products->gemm.prepare(Out, In);
+    y.colwise() = bias(params);
+    products->gemm.multiply_add(weight(params), x, y);
   }
 
   /// Accumulates dW += dy xᵀ and db += Σ_columns dy into `grads`; writes dx = Wᵀ dy
@@ -81,19 +96,35 @@ class Linear {
   template <typename S>
   void backward(const S* params, ConstBatchRef<S, In> x, ConstBatchRef<S, Out> /*y*/,
                 Tape<S>& /*tape*/, ConstBatchRef<S, Out> dy, S* grads,
-                BatchRef<S, In>* dx) const {
-    accumulate(params, x, dy, grads, dx);
+                BatchRef<S, In>* dx, TrainingProducts<S>* products = nullptr) const {
+    accumulate(params, x, dy, grads, dx, products);
   }
 
-  /// The shared backward of Linear and NormedLinear, given the gradient at W x + b.
+  /// The shared backward of Linear and NormedLinear, given the gradient at W x + b;
+  /// with `products`, dW += d xᵀ (x read transposed by the kernel) and dx = (Wᵀ) d on
+  /// its Gemm, Wᵀ copied into its scratch (a copy costs 1/n of the product).
   template <typename S>
   static void accumulate(const S* params, ConstBatchRef<S, In> x, ConstBatchRef<S, Out> d,
-                         S* grads, BatchRef<S, In>* dx) {
+                         S* grads, BatchRef<S, In>* dx, TrainingProducts<S>* products = nullptr) {
     Eigen::Map<DynamicMatrix<S>> dw(grads, Out, In);
     Eigen::Map<DynamicVector<S>> db(grads + weight_count, Out);
-    dw.noalias() += d * x.transpose();
     db += d.rowwise().sum();
-    if (dx != nullptr) dx->noalias() = weight(params).transpose() * d;
+    const Index n = d.cols();
+    if (products == nullptr || n < Gemm<S>::kPanel) {
+      dw.noalias() += d * x.transpose();
+      if (dx != nullptr) dx->noalias() = weight(params).transpose() * d;
+      return;
+    }
+    Gemm<S>& gemm = products->gemm;
+    gemm.prepare_transposed(Out, n, In);
+    gemm.multiply_add_transposed(d, x, dw);
+    if (dx != nullptr) {
+      auto w_t = products->scratch(In, Out);
+      transpose_into(weight(params), w_t);
+      gemm.prepare(In, Out);
+      dx->setZero();
+      gemm.multiply_add(w_t, d, *dx);
+    }
   }
 };
 

@@ -127,6 +127,7 @@ class Mlp {
     /// Backward scratch: grads[i] = dL/d acts[i] for 0 < i < num_layers.
     decltype(acts_type(std::make_index_sequence<num_layers + 1>{})) grads;
     std::tuple<typename Layers::template Tape<S>...> layers;  ///< each layer's own tape
+    TrainingProducts<S> products;  ///< the products' kernels and scratch
 
     /// The output of the last training forward.
     const Batch<S, out_dim>& output() const { return std::get<num_layers>(acts); }
@@ -286,7 +287,7 @@ class Mlp {
     auto& out = std::get<I + 1>(tape.acts);
     out.resize(widths[I + 1], in.cols());
     std::get<I>(layers_).template forward_train<S>(params + offsets[I], in, out,
-                                                   std::get<I>(tape.layers), rng);
+                                                   std::get<I>(tape.layers), rng, &tape.products);
     if constexpr (I + 1 < num_layers) train_from<I + 1>(params, tape, rng);
   }
 
@@ -297,14 +298,14 @@ class Mlp {
     if constexpr (I == 0) {
       layer.template backward<S>(params + offsets[0], std::get<0>(tape.acts),
                                  std::get<1>(tape.acts), std::get<0>(tape.layers), dy,
-                                 grads + offsets[0], dx);
+                                 grads + offsets[0], dx, &tape.products);
     } else {
       auto& d_in = std::get<I>(tape.grads);
       d_in.resize(widths[I], dy.cols());
       BatchRef<S, widths[I]> d_in_ref(d_in);
       layer.template backward<S>(params + offsets[I], std::get<I>(tape.acts),
                                  std::get<I + 1>(tape.acts), std::get<I>(tape.layers), dy,
-                                 grads + offsets[I], &d_in_ref);
+                                 grads + offsets[I], &d_in_ref, &tape.products);
       backward_from<I - 1>(params, tape, d_in, grads, dx);
     }
   }

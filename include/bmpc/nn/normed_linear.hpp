@@ -66,7 +66,7 @@ class NormedLinear {
   struct Tape {
     typename LayerNorm<Out>::template Tape<S> ln;  ///< the LayerNorm's tape
     Batch<S, Out> mask;  ///< dropout mask, scaled by 1 / (1 - p); empty without dropout
-    Batch<S, Out> pre;   ///< activation input, kept only when Act needs it
+    Batch<S, Out> slope;  ///< act'(x) at the activation's input, kept only when Act's backward reads it
     Batch<S, Out> d;     ///< backward scratch
   };
 
@@ -86,12 +86,13 @@ class NormedLinear {
     norm_.template normalize<S>(params + ln_offset, y, nullptr, [](auto& column, Index) { Act::forward_column(column); });
   }
 
-  /// Training forward: dropout drawn from `rng`, and what backward needs kept in `tape`.
+  /// Training forward: dropout drawn from `rng`, and what backward needs kept in `tape`;
+  /// the product on `products` when given (Linear::train_product).
   template <typename S>
   void forward_train(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
-                     Tape<S>& tape, Rng& rng) const {
+                     Tape<S>& tape, Rng& rng, TrainingProducts<S>* products = nullptr) const {
     const Index n = x.cols();
-    linear_.forward(params, x, y);
+    Linear<In, Out>::train_product(params, x, y, products);
     if (dropout_ > 0.0) {
       const S keep_scale = static_cast<S>(1.0 / (1.0 - dropout_));
       tape.mask.resize(Out, n);
@@ -104,23 +105,31 @@ class NormedLinear {
     }
     tape.ln.xhat.resize(Out, n);
     tape.ln.rstd.resize(1, n);
-    if constexpr (Act::needs_input) tape.pre.resize(Out, n);
+    if constexpr (Act::needs_input) tape.slope.resize(Out, n);
     norm_.template normalize<S>(params + ln_offset, y, &tape.ln, [&](auto& column, Index j) {
-      if constexpr (Act::needs_input) tape.pre.col(j) = column.matrix();
-      Act::forward_column(column);
+      if constexpr (Act::needs_input) {
+        Act::forward_column_with_slope(column, tape.slope.col(j).array());
+      } else {
+        Act::forward_column(column);
+      }
     });
   }
 
-  /// Backward of forward_train: dL/dθ accumulated into `grads`, dL/dx into `*dx` if set.
+  /// Backward of forward_train: dL/dθ accumulated into `grads`, dL/dx into `*dx` if set;
+  /// the products on `products` when given (Linear::accumulate).
   template <typename S>
   void backward(const S* params, ConstBatchRef<S, In> x, ConstBatchRef<S, Out> y,
                 Tape<S>& tape, ConstBatchRef<S, Out> dy, S* grads,
-                BatchRef<S, In>* dx) const {
-    tape.d = dy;
-    Act::backward(tape.pre, y, tape.d);
+                BatchRef<S, In>* dx, TrainingProducts<S>* products = nullptr) const {
+    if constexpr (Act::needs_input) {
+      tape.d = dy.cwiseProduct(tape.slope);  // act'(x) ⊙ dy in one pass
+    } else {
+      tape.d = dy;
+      Act::backward(tape.slope, y, tape.d);
+    }
     norm_.template backpropagate<S>(params + ln_offset, tape.ln, tape.d, grads + ln_offset);
     if (tape.mask.cols() != 0) tape.d.array() *= tape.mask.array();
-    Linear<In, Out>::template accumulate<S>(params, x, tape.d, grads, dx);
+    Linear<In, Out>::template accumulate<S>(params, x, tape.d, grads, dx, products);
   }
 
  private:
