@@ -146,9 +146,10 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
   add_test(NAME "bmpc-eval: returns as JSON and CSV" COMMAND bash -c
     "$<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 2 --policy network --threads 1 --out ${run_dir}/eval.json && $<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 2 --policy mpc --threads 1 --out ${run_dir}/eval.csv && python3 -c \"import csv, json; j = json.load(open('${run_dir}/eval.json')); n = j['policies']['network']; assert j['task'] == 'pendulum-swingup' and j['step'] == 500 and len(n['returns']) == 2 and n['ci95'][0] <= n['mean'] <= n['ci95'][1] and 'mpc' not in j['policies'] and j['precision'] == 'fp32'; rows = list(csv.DictReader(open('${run_dir}/eval.csv'))); assert [r['policy'] for r in rows] == ['mpc', 'mpc'] and [r['episode'] for r in rows] == ['0', '1']; print('PASS')\"")
   set_tests_properties("bmpc-eval: returns as JSON and CSV" PROPERTIES FIXTURES_REQUIRED dmc_run PASS_REGULAR_EXPRESSION "PASS")
-  # Both policies with bf16 products (the emulated or the AVX512-BF16 kernel, whichever this CPU takes).
+  # Both policies with bf16 products (the emulated or the AVX512-BF16 kernel, whichever this CPU
+  # takes), and the fp32 and bf16 plans compared at each of the episode's 500 steps.
   add_test(NAME "bmpc-eval: both policies in bf16" COMMAND bash -c
-    "$<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 1 --threads 1 --precision bf16 --out ${run_dir}/eval-bf16.json && python3 -c \"import json, math; j = json.load(open('${run_dir}/eval-bf16.json')); assert j['precision'] == 'bf16' and all(math.isfinite(p['mean']) for p in j['policies'].values()) and len(j['policies']) == 2; print('PASS')\"")
+    "$<TARGET_FILE:bmpc-eval> ${run_dir}/checkpoint.bin --episodes 1 --threads 1 --precision bf16 --bf16-agreement --out ${run_dir}/eval-bf16.json && python3 -c \"import json, math; j = json.load(open('${run_dir}/eval-bf16.json')); a = j['bf16_agreement']; assert j['precision'] == 'bf16' and all(math.isfinite(p['mean']) for p in j['policies'].values()) and len(j['policies']) == 2; assert a['steps'] == 500 and 0 <= a['close'] <= 500 and 0 <= a['mean_largest_action_difference'] <= 2 and a['mean_relative_value_difference'] >= 0; print('PASS')\"")
   set_tests_properties("bmpc-eval: both policies in bf16" PROPERTIES FIXTURES_REQUIRED dmc_run PASS_REGULAR_EXPRESSION "PASS")
   add_test(NAME "bmpc-eval: checkpoint of another task" COMMAND bmpc-eval ${run_dir}/checkpoint.bin
     --task acrobot-swingup --preset cpu)

@@ -223,6 +223,9 @@ inline void add_eval_options(CLI::App& app, EvalOptions& o) {
       ->check(kNonNegative);
   app.add_option("--precision", o.precision, "products of both policies: fp32 or bf16 (docs/performance.md, Kernels)")
       ->capture_default_str()->check(CLI::IsMember({"fp32", "bf16"}));
+  app.add_flag("--bf16-agreement", o.bf16_agreement,
+               "at every step of the MPC episodes, plan in fp32 and in bf16 from the observation with the same draws, "
+               "and report how close the two plans are");
   app.add_option("--out", o.out, "write per-episode returns and summaries: FILE.json as JSON, otherwise CSV");
   app.add_option("--video", o.video.dir, "write a video of every episode into this folder (<policy>-episode<k>.mp4)")
       ->group("video");

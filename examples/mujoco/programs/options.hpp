@@ -69,6 +69,7 @@ struct EvalOptions {
   int threads = 2;
   long seed = 1;
   std::string precision = "fp32";  // of both policies' products: fp32 or bf16
+  bool bf16_agreement = false;     // compare fp32 and bf16 plans along the MPC episodes
   long step = -1;  // the training step the file was written at (-1: not recorded)
   std::filesystem::path out;  // per-episode returns and summaries: .json, otherwise CSV
   VideoOptions video;         // --video, --filmstrip and the camera's settings

@@ -6,8 +6,12 @@
 #include <bmpc/io/file.hpp>
 #include <bmpc/math/statistics.hpp>
 
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -18,11 +22,31 @@ struct PolicyReturns {
   std::vector<double> returns;
 };
 
+// fp32 and bf16 plans from the same observations and draws (bmpc-eval --bf16-agreement).
+struct PlanAgreement {
+  long steps = 0;                  // plans compared
+  long close = 0;                  // of them, plans whose every action is within `tolerance`
+  double tolerance = 0.05;
+  double largest_difference = 0;   // the mean over steps of max_i |a_i(bf16) - a_i(fp32)|
+  double value_difference = 0;     // the mean of |G(bf16) - G(fp32)| / max(|G(fp32)|, 1)
+
+  void add(const Eigen::Ref<const Eigen::VectorXf>& a16, const Eigen::Ref<const Eigen::VectorXf>& a32, float v16,
+           float v32) {
+    const double largest = (a16 - a32).cwiseAbs().maxCoeff();
+    ++steps;
+    close += largest <= tolerance ? 1 : 0;
+    largest_difference += (largest - largest_difference) / static_cast<double>(steps);
+    const double value = std::abs(double{v16} - v32) / std::max(1.0, std::abs(double{v32}));
+    value_difference += (value - value_difference) / static_cast<double>(steps);
+  }
+};
+
 struct EvalReport {
   std::string checkpoint, task, preset, precision;
   long step = -1;  // the training step the file was written at (-1: not recorded)
   long seed = 1;
   std::vector<PolicyReturns> policies;
+  std::optional<PlanAgreement> agreement;
 };
 
 inline void print_returns(const char* name, const std::vector<double>& returns) {
@@ -70,7 +94,15 @@ inline void write_report(const EvalReport& r, const std::filesystem::path& path)
       text += "], \"mean\": " + shortest_number(s.mean) + ", \"std\": " + shortest_number(s.std) +
               ", \"ci95\": [" + shortest_number(s.ci_low) + ", " + shortest_number(s.ci_high) + "]}";
     }
-    text += "\n  }\n}\n";
+    text += "\n  }";
+    if (r.agreement) {
+      const PlanAgreement& a = *r.agreement;
+      text += ",\n  \"bf16_agreement\": {\"steps\": " + std::to_string(a.steps) + ", \"close\": " +
+              std::to_string(a.close) + ", \"tolerance\": " + shortest_number(a.tolerance) +
+              ", \"mean_largest_action_difference\": " + shortest_number(a.largest_difference) +
+              ", \"mean_relative_value_difference\": " + shortest_number(a.value_difference) + "}";
+    }
+    text += "\n}\n";
   } else {
     text = "policy,episode,return\n";
     for (const auto& policy : r.policies) {

@@ -7,6 +7,8 @@
 #include <chrono>
 #include <cstdio>
 #include <memory>
+#include <optional>
+#include <type_traits>
 #include <unistd.h>
 
 #include "dmc/control_env.hpp"
@@ -175,6 +177,7 @@ int evaluate(const EvalOptions& o) {
   using Env = dmc::DmcEnv<Obs, Act>;
   Env env = dmc::make_dmc_env<Obs, Act>(o.task);
   auto file = bmpc::load_model<D>(o.checkpoint);
+  using Model = std::remove_reference_t<decltype(file.model)>;
   const auto precision = o.precision == "bf16" ? bmpc::nn::Precision::bf16 : bmpc::nn::Precision::fp32;
   file.model.set_precision(precision);  // before the planner makes its workspaces
   bmpc::Policy<D> policy(file.model, precision);
@@ -191,10 +194,36 @@ int evaluate(const EvalOptions& o) {
   }
   EvalReport report{o.checkpoint.string(), o.task, o.preset, o.precision, o.step, o.seed, {}};
   if (o.policy != "network") {
+    // --bf16-agreement: two more planners with the same seed, each planning every
+    // observation afresh (no warm start), so that both take the same draws.
+    std::optional<Model> model32, model16;
+    std::optional<bmpc::Mppi<Model>> planner32, planner16;
+    if (o.bf16_agreement) {
+      model32.emplace(file.model);
+      model32->set_precision(bmpc::nn::Precision::fp32);
+      model16.emplace(file.model);
+      model16->set_precision(bmpc::nn::Precision::bf16);
+      planner32.emplace(*model32, file.config.planner, pool, 1, static_cast<std::uint64_t>(o.seed) + 1);
+      planner16.emplace(*model16, file.config.planner, pool, 1, static_cast<std::uint64_t>(o.seed) + 1);
+      report.agreement.emplace();
+    }
     report.policies.push_back({"mpc", evaluate_episodes(env, o.episodes, o.seed, [&](const bmpc::Observation<Obs>& obs, bool first) {
+                                 if (report.agreement) {
+                                   const bmpc::PlanOptions fresh{.first_step = true, .noise = bmpc::Noise::none};
+                                   const auto& p32 = planner32->plan(*model32, obs, fresh);
+                                   const auto& p16 = planner16->plan(*model16, obs, fresh);
+                                   report.agreement->add(p16.action, p32.action, p16.value, p32.value);
+                                 }
                                  return &planner.plan(file.model, obs, {.first_step = first, .noise = bmpc::Noise::none}).action;
                                }, recorder.get(), o.video, "mpc", filmstrip_of(o, "mpc"))});
     print_returns("MPC policy", report.policies.back().returns);
+    if (report.agreement) {
+      const PlanAgreement& a = *report.agreement;
+      std::printf("bf16 against fp32 plans: %ld of %ld steps with every action within %.2f (%.1f %%), mean largest "
+                  "action difference %.4f, mean relative value difference %.2f %%\n",
+                  a.close, a.steps, a.tolerance, 100.0 * static_cast<double>(a.close) / static_cast<double>(std::max(a.steps, 1L)),
+                  a.largest_difference, 100.0 * a.value_difference);
+    }
   }
   if (o.policy != "mpc") {
     report.policies.push_back({"network", evaluate_episodes(env, o.episodes, o.seed, [&](const bmpc::Observation<Obs>& obs, bool) {
