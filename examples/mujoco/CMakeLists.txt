@@ -264,6 +264,10 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
       "sed 's/| 2.3 h | 12.2 |/| 2.4 h | 12.2 |/' ${results_docs}/results.md > ${run_dir}_results_time.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_results_time.md ${results_docs}/results")
     set_tests_properties("check_results: a changed wall time is found" PROPERTIES
       PASS_REGULAR_EXPRESSION "time, cartpole-swingup-bmpc-cpu-s1, .*'wall time' reads '2.4 h', the CSVs give '2.3 h'")
+    add_test(NAME "check_results: a changed number of the bf16 table is found" COMMAND bash -c
+      "sed 's/| bf16 | 100,000 | 872.4 ± 1.1 |/| bf16 | 100,000 | 872.5 ± 1.1 |/' ${results_docs}/results.md > ${run_dir}_results_bf16.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_results_bf16.md ${results_docs}/results")
+    set_tests_properties("check_results: a changed number of the bf16 table is found" PROPERTIES
+      PASS_REGULAR_EXPRESSION "bf16, cartpole-swingup-bmpc-cpu-s1-bf16, .*'MPC, last' reads '872.5 ± 1.1', the CSVs give '872.4 ± 1.1'")
     add_test(NAME "plot_curves: learning curve PNG" COMMAND ${SYSTEM_PYTHON3}
       ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir} ${run_dir}_resumed --out ${run_dir}/curves.png)
     set_tests_properties("plot_curves: learning curve PNG" PROPERTIES FIXTURES_REQUIRED "dmc_run;dmc_resumed"

@@ -9,8 +9,11 @@ evaluation of each policy (one seed: mean ± standard deviation over its episode
 several: the mean across seeds with its 95 % interval), the best evaluation of each (and
 its step), and the published BMPC and TD-MPC2 means at 100k. Every row of the first
 table under "## Time" names a run (<task>-<recipe>-<preset>-s<seed>); its wall time and
-rates are recomputed from the same CSV (time_cells). Prints the rows checked; exits 1
-naming each cell that disagrees.
+rates are recomputed from the same CSV (time_cells). Every row of the table under "## Plans
+in bf16" names a run; its precision (agent.precision of its <run>.toml, fp32 when it has
+none), steps and last and best evaluations are recomputed the same way (a file without
+that section has no such table). Prints the rows
+checked; exits 1 naming each cell that disagrees.
 
     check_results.py docs/results.md docs/results
 
@@ -19,12 +22,15 @@ The folder may also hold run folders (<task>-<recipe>-<preset>-s<seed>/metrics.c
 
 import os
 import sys
+import tomllib
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from plot_curves import TABLE_HEADER, TIME_HEADER, read_run, results_cells, time_cells  # noqa: E402
 
 HEADING = "## Returns at 100k steps"
 TIME_HEADING = "## Time"
+BF16_HEADING = "## Plans in bf16"
+BF16_HEADER = ("run", "precision", "steps trained", "MPC, last", "network, last", "MPC, best", "network, best")
 
 
 def table_rows(markdown, heading):
@@ -64,6 +70,18 @@ def expected(cells, csv_dir):
     return results_cells(members)
 
 
+def precision_cells(csv_dir, name):
+    """The cells of one row of the bf16 table: the run, its products' precision and its
+    steps, last and best evaluations (as in the returns table)."""
+    config = os.path.join(csv_dir, name + ".toml")
+    precision = "fp32"
+    if os.path.exists(config):
+        with open(config, "rb") as f:
+            precision = tomllib.load(f).get("agent", {}).get("precision", precision)
+    cells = results_cells([run_csv(csv_dir, name)])
+    return [name, precision] + cells[4:9]
+
+
 def check(header, rows, columns, want_of, what):
     """Compares every row with the cells `want_of` recomputes; returns how many cells disagree (each is printed)."""
     if tuple(header) != columns:
@@ -90,9 +108,14 @@ def main():
     wrong = check(header, rows, TABLE_HEADER, lambda cells: expected(cells, sys.argv[2]), "returns")
     time_header, time_rows = table_rows(markdown, TIME_HEADING)
     wrong += check(time_header, time_rows, TIME_HEADER, lambda cells: time_cells(run_csv(sys.argv[2], cells[0])), "time")
+    bf16_rows = []
+    if BF16_HEADING in markdown:  # a sweep's table has none
+        bf16_header, bf16_rows = table_rows(markdown, BF16_HEADING)
+        wrong += check(bf16_header, bf16_rows, BF16_HEADER, lambda cells: precision_cells(sys.argv[2], cells[0]), "bf16")
     if wrong:
         sys.exit(1)
-    print(f"all {len(rows)} rows agree with their CSVs, and all {len(time_rows)} rows of the time table")
+    print(f"all {len(rows)} rows agree with their CSVs, and all {len(time_rows)} rows of the time table"
+          + (f", and all {len(bf16_rows)} of the bf16 table" if bf16_rows else ""))
 
 
 if __name__ == "__main__":

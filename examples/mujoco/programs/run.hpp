@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <memory>
 #include <optional>
+#include <string>
 #include <type_traits>
 #include <unistd.h>
 
@@ -18,6 +19,13 @@
 #include "programs/stop_signal.hpp"
 
 namespace programs {
+
+// Which kernel computes the bf16 products here (the first call chooses it: nn/bf16.hpp).
+inline std::string bf16_kernel_line() {
+  return bmpc::nn::choose_bf16_kernel() == bmpc::nn::Bf16Kernel::hardware
+             ? "bf16 products: the AVX512-BF16 kernel (vdpbf16ps), checked against the emulated one"
+             : "bf16 products: the emulated kernel (no AVX512-BF16 here, or it disagreed)";
+}
 
 inline void print_eval(const char* what, const bmpc::EvalResult& mpc, const bmpc::EvalResult& policy) {
   std::printf("%s: MPC policy %.1f ± %.1f, network policy %.1f ± %.1f (%d episodes each)\n", what, mpc.mean,
@@ -89,6 +97,7 @@ int train(const TrainOptions& o) {
   std::printf("%s on %s (obs %d, action %d, preset %s: latent %d, mlp %d, enc %d%s), %ld steps, seed %ld, %d threads\n",
               o.recipe.c_str(), o.task.c_str(), Obs, Act, o.preset.c_str(), D.latent, D.mlp, D.enc,
               config.model.episodic ? ", episodic" : "", o.steps, o.seed, o.threads);
+  if (config.precision == bmpc::nn::Precision::bf16) std::printf("%s\n", bf16_kernel_line().c_str());
   if (comm.size() > 1) {
     std::printf("%d processes: batch %d per process, %d in all; rank r > 0 writes into %s/rank<r>\n", comm.size(),
                 config.batch_size, config.batch_size * comm.size(), o.out.c_str());
@@ -187,6 +196,7 @@ int evaluate(const EvalOptions& o) {
   if (o.step >= 0) std::printf(" at step %ld", o.step);
   std::printf(" (%s, preset %s, %s): %d episodes per policy, seed %ld\n", o.task.c_str(), o.preset.c_str(),
               o.precision.c_str(), o.episodes, o.seed);
+  if (precision == bmpc::nn::Precision::bf16 || o.bf16_agreement) std::printf("%s\n", bf16_kernel_line().c_str());
   std::unique_ptr<EpisodeRecorder> recorder;
   if (o.video.any()) {
     recorder = std::make_unique<EpisodeRecorder>(o.video, env.inner().task().physics(), dmc::task_info(o.task).sub_steps,
