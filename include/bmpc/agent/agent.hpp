@@ -256,11 +256,12 @@ class Agent {
     }
     ++counter(Counter::total_updates);
     const UpdateInfo<float> info = learner_.update(batch_, phase);
+    bool restored = false;  // a restore converts the restored weights itself
     if (info.skipped || info.policy_skipped) {
       ++counter(Counter::skipped_updates);
-      restore_if_corrupt();
+      restored = restore_if_corrupt();
     }
-    model().refresh_bf16();  // the plans' bf16 weights follow the update (nothing in fp32)
+    if (!restored) model().refresh_bf16();  // the plans' bf16 weights follow the update (nothing in fp32)
     return info;
   }
 

@@ -76,19 +76,14 @@ class Linear {
     train_product(params, x, y, products);
   }
 
-  /// y = W x + b on `products`' Gemm (its kernel for this shape made here on first use),
-  /// or by Eigen without it: a training forward's product.
+  /// forward on `products`' Gemm, its kernel for this shape made here on first use (or
+  /// by Eigen without it): a training forward's product.
   template <typename S>
   static void train_product(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
                             TrainingProducts<S>* products) {
-    if (products == nullptr) {
-      y.colwise() = bias(params);
-      y.noalias() += weight(params) * x;
-      return;
-    }
-    products->gemm.prepare(Out, In);
-    y.colwise() = bias(params);
-    products->gemm.multiply_add(weight(params), x, y);
+    Gemm<S>* gemm = products != nullptr ? &products->gemm : nullptr;
+    if (gemm != nullptr) gemm->prepare(Out, In);
+    Linear{}.forward(params, x, y, gemm);
   }
 
   /// Accumulates dW += dy xᵀ and db += Σ_columns dy into `grads`; writes dx = Wᵀ dy
