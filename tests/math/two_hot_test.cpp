@@ -1,6 +1,9 @@
 // Discrete regression: symlog, two-hot encoding and decoding, soft cross-entropy.
 
 #include <catch2/catch.hpp>
+#include <cmath>
+#include <limits>
+#include <type_traits>
 
 #include "bmpc/math/two_hot.hpp"
 #include "support/finite_difference.hpp"
@@ -52,6 +55,32 @@ TEST_CASE("two-hot decoding inverts encoding for sharp logits", "[math][two_hot]
   }
   // Uniform logits decode to the middle of the support (0).
   CHECK_THAT(th.decode(Eigen::Matrix<double, 101, 1>::Zero().eval()), WithinAbs(0.0, 1e-12));
+}
+
+TEMPLATE_TEST_CASE("batch decoding equals decoding column by column", "[math][two_hot]", float, double) {
+  using S = TestType;
+  const TwoHot<101> th;
+  // Whole blocks of 16 columns and a remainder; columns far apart in level (each is
+  // shifted by its own maximum), sharp and flat ones, and one NaN logit.
+  for (const Eigen::Index n : {0, 1, 15, 16, 17, 40}) {
+    Eigen::Matrix<S, 101, Eigen::Dynamic> logits = Eigen::Matrix<S, 101, Eigen::Dynamic>::Random(101, n);
+    for (Eigen::Index j = 0; j < n; ++j) {
+      logits.col(j) *= S(1 + j % 7 * 4);
+      logits.col(j).array() += S(j % 3 == 0 ? 80 : (j % 3 == 1 ? -90 : 0));
+    }
+    if (n > 20) logits(50, 20) = std::numeric_limits<S>::quiet_NaN();
+    Eigen::Matrix<S, 1, Eigen::Dynamic> batch(1, n);
+    th.decode_batch(logits, batch);
+    for (Eigen::Index j = 0; j < n; ++j) {
+      const S one = th.decode(logits.col(j));
+      if (n > 20 && j == 20) {
+        CHECK(std::isnan(batch(0, j)));
+      } else {
+        const double tol = std::is_same_v<S, float> ? 1e-5 : 1e-12;
+        CHECK_THAT(double(batch(0, j)), WithinRel(double(one), tol) || WithinAbs(double(one), tol));
+      }
+    }
+  }
 }
 
 TEST_CASE("soft cross-entropy: value and gradient", "[math][two_hot][gradient]") {

@@ -98,10 +98,31 @@ class TwoHot {
     return symexp((e * padded_support<S>()).sum() / e.sum());
   }
 
-  /// Decodes every column: out(0, j) = decode(logits.col(j)).
+  /// Decodes every column: out(0, j) = decode(logits.col(j)) up to rounding. Runs 16
+  /// columns at a time with one column per vector lane (the block of logits transposed),
+  /// so the maximum and both sums are elementwise over the bins, with no padding and no
+  /// reduction across a register; the last cols % 16 columns go through decode.
   template <typename Logits, typename Out>
-  void decode_batch(const Logits& logits, Out&& out) const noexcept {
-    for (Eigen::Index j = 0; j < logits.cols(); ++j) out(0, j) = decode(logits.col(j));
+  BMPC_FLATTEN void decode_batch(const Logits& logits, Out&& out) const noexcept {
+    using S = typename Logits::Scalar;
+    using Lanes = Eigen::Array<S, kLanes, 1>;
+    const Eigen::Index n = logits.cols();
+    Eigen::Index j = 0;
+    for (; j + kLanes <= n; j += kLanes) {
+      const Eigen::Matrix<S, kLanes, Bins> t = logits.template middleCols<kLanes>(j).transpose();
+      Lanes m = t.col(0).array();
+      for (int i = 1; i < Bins; ++i) m = m.max(t.col(i).array());
+      Lanes total = Lanes::Zero();
+      Lanes weighted = Lanes::Zero();
+      for (int i = 0; i < Bins; ++i) {
+        const Lanes e = (t.col(i).array() - m).exp();
+        total += e;
+        weighted += e * padded_support<S>()(i);
+      }
+      const Lanes mean = weighted / total;
+      for (int c = 0; c < kLanes; ++c) out(0, j + c) = symexp(mean(c));
+    }
+    for (; j < n; ++j) out(0, j) = decode(logits.col(j));
   }
 
   /// The support points as a Bins × 1 array expression (float or double).
@@ -160,6 +181,8 @@ class TwoHot {
  private:
   // Bins rounded up to a multiple of 16: whole packets of AVX-512, AVX and SSE.
   static constexpr int kPadded = (Bins + 15) / 16 * 16;
+  // Columns decode_batch decodes together: one AVX-512 packet of floats, two of AVX.
+  static constexpr int kLanes = 16;
 
   // The support points, padded with zeros to kPadded (the one copy of the support).
   template <typename S>
