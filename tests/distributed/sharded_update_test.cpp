@@ -5,7 +5,10 @@
 
 #include <catch2/catch.hpp>
 
+#include <mutex>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include "bmpc/agent/config.hpp"
 #include "bmpc/learn.hpp"
@@ -213,6 +216,32 @@ TEST_CASE("an update on several threads is the same from run to run", "[distribu
   // Dropout masks of their own: not the one-thread update's draw, but close to it.
   CHECK(first.model().model_params() != one.model().model_params());
   CHECK((first.model().model_params() - one.model().model_params()).cwiseAbs().maxCoeff() < 1e-2);
+}
+
+TEST_CASE("the threads' parts of a pass over parameters cover it once, from whole cache lines",
+          "[distributed][threads]") {
+  for (const int threads : {1, 2, 3}) {
+    ThreadPool pool(threads);
+    learn::Shards<learn::ShardBase<float>> shards;
+    shards.set_pool(&pool);
+    for (const Index size : {0, 1, 15, 16, 17, 100, 1000}) {
+      INFO(threads << " threads, " << size << " parameters");
+      std::vector<int> seen(static_cast<std::size_t>(size), 0);
+      std::vector<std::pair<Index, Index>> parts;
+      std::mutex mutex;
+      shards.split(size, [&](Index first, Index count) {
+        for (Index i = first; i < first + count; ++i) ++seen[static_cast<std::size_t>(i)];
+        const std::lock_guard lock(mutex);
+        parts.emplace_back(first, count);
+      });
+      for (const int n : seen) CHECK(n == 1);
+      CHECK(static_cast<int>(parts.size()) <= threads);
+      for (const auto& [first, count] : parts) {
+        CHECK(first % 16 == 0);
+        CHECK(count > 0);
+      }
+    }
+  }
 }
 
 }  // namespace sharded_update

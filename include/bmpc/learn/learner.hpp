@@ -10,6 +10,7 @@
 /// seams of an update. Every step is public, so that tests can compare every intermediate.
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -269,22 +270,7 @@ class Learner {
   /// Step 4 (docs/algorithm.md §3.3): global-norm clip of all model gradients (the
   /// termination head's included), then Adam (encoder lr × scale). Returns the norm
   /// before clipping.
-  S apply_model_step() {
-    nn::Arena<S>& grads = model_grads();
-    const S norm = nn::clip_grad_norm<S>({grads, termination_grads()}, static_cast<S>(config_.grad_clip_norm));
-    const nn::AdamConfig base{.lr = config_.lr, .beta1 = config_.adam_beta1, .beta2 = config_.adam_beta2,
-                              .eps = config_.adam_eps};
-    nn::AdamConfig encoder = base;
-    encoder.lr = config_.lr * config_.enc_lr_scale;
-    const Index enc = Encoder::param_count;
-    auto& params = model_.model_params();
-    nn::adam_step<S>(encoder, encoder_adam_, params.head(enc), grads.head(enc));
-    nn::adam_step<S>(base, rest_adam_, params.tail(model_param_count - enc), grads.tail(model_param_count - enc));
-    if (model_.config().episodic) {
-      nn::adam_step<S>(base, termination_adam_, model_.termination_params(), termination_grads());
-    }
-    return norm;
-  }
+  S apply_model_step() { return model_step(nn::global_norm<S>({model_grads(), termination_grads()})); }
 
   /// Step 5, imitation (learn::Imitation): the loss of policy `k` on latents `zs`
   /// (latent × H · size, detached) against the expert (NaN entries read as N(0, 1)),
@@ -346,20 +332,15 @@ class Learner {
 
   /// Step 7: clip policy `k`'s gradient and take its Adam step (eps 1e-5). Returns the
   /// norm before clipping.
-  S apply_policy_step(int k = 0) {
-    nn::Arena<S>& grads = policy_grads(k);
-    const S norm = nn::clip_grad_norm<S>({grads}, static_cast<S>(config_.pi_grad_clip_norm));
-    nn::adam_step<S>(nn::AdamConfig{.lr = config_.pi_lr, .beta1 = config_.adam_beta1, .beta2 = config_.adam_beta2,
-                                    .eps = config_.pi_adam_eps},
-                     state(k).adam, model_.policy_params(k), grads);
-    return norm;
-  }
+  S apply_policy_step(int k = 0) { return policy_step(k, nn::global_norm<S>({policy_grads(k)})); }
 
   /// Step 8 (docs/algorithm.md §1.4): θ̄ ← θ̄ + τ (θ - θ̄) for every target value parameter.
   void update_target() {
-    nn::polyak_update<S>(target_value_,
-                         model_.model_params().segment(ModelType::value_offset, ModelType::value_param_count),
-                         static_cast<S>(config_.tau));
+    const auto source = model_.model_params().segment(ModelType::value_offset, ModelType::value_param_count);
+    shards_.split(target_value_.size(), [&](Index first, Index count) {
+      nn::polyak_update<S>(target_value_.segment(first, count), source.segment(first, count),
+                           static_cast<S>(config_.tau));
+    });
   }
 
   /// Throws ConfigError when `config` does not fit these sizes: the value target must
@@ -370,6 +351,55 @@ class Learner {
   }
 
  private:
+  // Steps 4 and 7 given the norm of the gradients (the update has it already).
+  S model_step(S norm) {
+    const S coef = nn::clip_coefficient(norm, static_cast<S>(config_.grad_clip_norm));
+    const nn::AdamConfig base{.lr = config_.lr, .beta1 = config_.adam_beta1, .beta2 = config_.adam_beta2,
+                              .eps = config_.adam_eps};
+    nn::AdamConfig encoder = base;
+    encoder.lr = config_.lr * config_.enc_lr_scale;
+    clipped_adam(model_.model_params(), model_grads(), coef,
+                 std::array{AdamGroup{nn::AdamStep<S>::begin(encoder, encoder_adam_), &encoder_adam_, 0},
+                            AdamGroup{nn::AdamStep<S>::begin(base, rest_adam_), &rest_adam_, Encoder::param_count}});
+    if (model_.config().episodic) {
+      nn::Arena<S>& grads = termination_grads();
+      if (coef < S(1)) grads *= coef;
+      nn::adam_step<S>(base, termination_adam_, model_.termination_params(), grads);
+    }
+    return norm;
+  }
+  S policy_step(int k, S norm) {
+    const S coef = nn::clip_coefficient(norm, static_cast<S>(config_.pi_grad_clip_norm));
+    const nn::AdamConfig adam{.lr = config_.pi_lr, .beta1 = config_.adam_beta1, .beta2 = config_.adam_beta2,
+                              .eps = config_.pi_adam_eps};
+    nn::AdamState<S>& st = state(k).adam;
+    clipped_adam(model_.policy_params(k), policy_grads(k), coef,
+                 std::array{AdamGroup{nn::AdamStep<S>::begin(adam, st), &st, 0}});
+    return norm;
+  }
+
+  // One Adam group of an arena: its step, its state, and where it starts (it spans
+  // state->size() parameters).
+  struct AdamGroup {
+    nn::AdamStep<S> step;
+    nn::AdamState<S>* state;
+    Index first;
+  };
+  // The gradients scaled by `coef` (the clip, when coef < 1), then the Adam steps of the
+  // arena's groups: elementwise, so the pool's threads take parts of it (Shards::split)
+  // and compute what one pass computes.
+  template <std::size_t N>
+  void clipped_adam(nn::Arena<S>& params, nn::Arena<S>& grads, S coef, const std::array<AdamGroup, N>& groups) {
+    shards_.split(params.size(), [&](Index first, Index count) {
+      if (coef < S(1)) grads.segment(first, count) *= coef;
+      for (const AdamGroup& g : groups) {
+        const Index size = g.state->size();
+        const Index lo = std::max(first, g.first), hi = std::min(first + count, g.first + size);
+        if (lo < hi) g.step.apply(*g.state, params.segment(g.first, size), grads.segment(g.first, size), lo - g.first, hi - lo);
+      }
+    });
+  }
+
   // One policy's optimiser and running scale.
   struct PolicyState {
     nn::AdamState<S> adam;

@@ -96,20 +96,37 @@ class Shards {
   }
 
   /// Shard 0's arena (picked by `arena`) becomes Σ_s weight_s · arena_s, added in shard
-  /// order; the threads split the parameters, so the result does not depend on them.
+  /// order; the threads split the parameters (split), so the result does not depend on them.
   template <typename Pick>
   void reduce(int count, Pick arena) {
     auto* total = arena(shards_[0]).data();
-    const nn::Index size = arena(shards_[0]).size();
-    auto part = [&](int t) {
-      const int threads = pool_->size();
-      const nn::Index begin = size * t / threads, end = size * (t + 1) / threads;
-      for (nn::Index i = begin; i < end; ++i) total[i] *= shards_[0].weight;
+    split(arena(shards_[0]).size(), [&](nn::Index first, nn::Index size) {
+      const nn::Index end = first + size;
+      for (nn::Index i = first; i < end; ++i) total[i] *= shards_[0].weight;
       for (int s = 1; s < count; ++s) {
         const auto w = (*this)[s].weight;
         const auto* g = arena((*this)[s]).data();
-        for (nn::Index i = begin; i < end; ++i) total[i] += w * g[i];
+        for (nn::Index i = first; i < end; ++i) total[i] += w * g[i];
       }
+    });
+  }
+
+  /// f(first, count) for one part of [0, size) per thread of the pool, in parallel (all
+  /// of it on the calling thread without a pool; no call for an empty part): an
+  /// elementwise pass over parameters.
+  /// Parts start at multiples of 16 elements, so that threads share no cache line of
+  /// float data and every part but the first starts where a vector register's load does.
+  template <typename F>
+  void split(nn::Index size, F&& f) {
+    const int threads = pool_ == nullptr ? 1 : pool_->size();
+    if (threads == 1) {
+      if (size > 0) f(nn::Index{0}, size);
+      return;
+    }
+    const auto bound = [&](int t) { return t == threads ? size : size * t / threads / 16 * 16; };
+    auto part = [&](int t) {
+      const nn::Index first = bound(t), end = bound(t + 1);
+      if (first < end) f(first, end - first);
     };
     pool_->run(part);
   }

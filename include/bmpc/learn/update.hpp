@@ -92,7 +92,7 @@ UpdateInfo<S> Learner<D, S>::update(const TrainingBatch<D, S>& batch, UpdatePhas
     info.skipped = true;
     return info;
   }
-  apply_model_step();
+  model_step(norm);
 
   // The policies' losses and gradients: imitation from the values gathered above,
   // max-Q after a forward against the post-step Q (docs/recipes.md §3.4).
@@ -156,7 +156,7 @@ UpdateInfo<S> Learner<D, S>::update(const TrainingBatch<D, S>& batch, UpdatePhas
     const S loss = stats[k].loss();
     const S pi_norm = nn::global_norm<S>({policy_grads(k)});
     const bool finite = std::isfinite(loss) && std::isfinite(pi_norm);
-    if (finite) apply_policy_step(k);
+    if (finite) policy_step(k, pi_norm);
     else info.policy_skipped = true;
     if (k == 0) {
       info.policy_loss = loss;

@@ -61,30 +61,52 @@ struct AdamState {
   }
 };
 
-/// One Adam step on a parameter group:
-/// m ← m + (1-β₁)(g - m), v ← β₂ v + (1-β₂) g²,
-/// θ ← θ - (lr / (1-β₁ᵗ)) · m / (√v / √(1-β₂ᵗ) + eps).
+/// \brief One Adam step's scalars (the bias corrections of step t), so that a group's
+/// parameters can take the step in parts, on several threads: adam_step is begin() and
+/// apply() on the whole group.
+/// \tparam S scalar type
+template <typename S>
+struct AdamStep {
+  S step_size;        ///< lr / (1 - β₁ᵗ)
+  S bias2_sqrt;       ///< √(1 - β₂ᵗ)
+  S one_minus_beta1;  ///< 1 - β₁
+  S beta2;            ///< β₂
+  S one_minus_beta2;  ///< 1 - β₂
+  S eps;              ///< eps
+
+  /// Counts the step in `state` (t ← t + 1) and computes its scalars.
+  static AdamStep begin(const AdamConfig& config, AdamState<S>& state) noexcept {
+    ++state.step;
+    const double t = static_cast<double>(state.step);
+    return {static_cast<S>(config.lr / (1.0 - std::pow(config.beta1, t))),
+            static_cast<S>(std::sqrt(1.0 - std::pow(config.beta2, t))),
+            static_cast<S>(1.0 - config.beta1),
+            static_cast<S>(config.beta2),
+            static_cast<S>(1.0 - config.beta2),
+            static_cast<S>(config.eps)};
+  }
+
+  /// The step on the group's elements [first, first + count):
+  /// m ← m + (1-β₁)(g - m), v ← β₂ v + (1-β₂) g²,
+  /// θ ← θ - (lr / (1-β₁ᵗ)) · m / (√v / √(1-β₂ᵗ) + eps).
+  void apply(AdamState<S>& state, ArenaRef<S> params, ConstArenaRef<S> grads, Index first,
+             Index count) const noexcept {
+    auto m = state.exp_avg.segment(first, count).array();
+    auto v = state.exp_avg_sq.segment(first, count).array();
+    const auto g = grads.segment(first, count).array();
+    m += one_minus_beta1 * (g - m);
+    v = beta2 * v + one_minus_beta2 * g * g;
+    params.segment(first, count).array() -= step_size * m / (v.sqrt() / bias2_sqrt + eps);
+  }
+};
+
+/// One Adam step on a parameter group (AdamStep on all of it).
 template <typename S>
 void adam_step(const AdamConfig& config, AdamState<S>& state, ArenaRef<S> params,
                ConstArenaRef<S> grads) noexcept {
   BMPC_ASSERT(params.size() == state.size() && grads.size() == state.size(),
               "adam_step: parameter, gradient and state sizes differ");
-  ++state.step;
-  const double t = static_cast<double>(state.step);
-  const double bias1 = 1.0 - std::pow(config.beta1, t);
-  const double bias2 = 1.0 - std::pow(config.beta2, t);
-  const S step_size = static_cast<S>(config.lr / bias1);
-  const S bias2_sqrt = static_cast<S>(std::sqrt(bias2));
-  const S one_minus_beta1 = static_cast<S>(1.0 - config.beta1);
-  const S beta2 = static_cast<S>(config.beta2);
-  const S one_minus_beta2 = static_cast<S>(1.0 - config.beta2);
-  const S eps = static_cast<S>(config.eps);
-  auto m = state.exp_avg.array();
-  auto v = state.exp_avg_sq.array();
-  const auto g = grads.array();
-  m += one_minus_beta1 * (g - m);
-  v = beta2 * v + one_minus_beta2 * g * g;
-  params.array() -= step_size * m / (v.sqrt() / bias2_sqrt + eps);
+  AdamStep<S>::begin(config, state).apply(state, params, grads, 0, state.size());
 }
 
 /// The global L2 norm over several gradient arenas (or segments).
