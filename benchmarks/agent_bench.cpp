@@ -2,7 +2,8 @@
 // obs 24 / action 6), one reanalysis plan of 60 observations, one full update at batch
 // 256 (also at the cpu preset), each on 1 and 2 threads, and one network-policy forward
 // for a single observation (in the model and in the deployed bmpc::Policy, and from the
-// full training agent with its heap size). GFLOP/s counts the matrix products of the
+// full training agent with its heap size), and the bf16 weights' conversion after an
+// update. GFLOP/s counts the matrix products of the
 // networks (2 · in · out per sample and layer forward, 3× for forward + backward). Each
 // row also reports, for its thread count, the machine's fp32 peak (`peak`, peak.hpp: the figure every share in
 // docs/performance.md is taken of) and plain Eigen products of the planner's shapes
@@ -222,6 +223,21 @@ void BM_training_agent_policy(benchmark::State& state) {
   state.counters["resident_KiB"] = held / 1024.0;
 }
 
+// Model::refresh_bf16, which a bf16 agent runs after every update: every weight converted
+// again (4 bytes read and 2 written per parameter; `GB/s` counts both).
+template <Dims D>
+void BM_refresh_bf16(benchmark::State& state) {
+  Model<D> model = initialised_model<D>(nn::Precision::bf16);
+  for (auto _ : state) {
+    model.refresh_bf16();
+    benchmark::ClobberMemory();
+  }
+  using M = Model<D>;
+  const double params = static_cast<double>(M::model_param_count + M::num_policies * M::policy_param_count);
+  state.counters["params"] = params;
+  state.counters["GB/s"] = benchmark::Counter(6.0 * params / 1e9, benchmark::Counter::kIsIterationInvariantRate);
+}
+
 constexpr Dims k1M = Preset1M<24, 6>;
 constexpr Dims kSmall = PresetSmall<24, 6>;
 constexpr Dims kCpu = PresetCpu<24, 6>;
@@ -248,5 +264,7 @@ BENCHMARK_TEMPLATE(BM_policy_forward, kSmall)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_deployed_policy, k1M)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_deployed_policy, kSmall)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_training_agent_policy, k1M)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_refresh_bf16, k1M)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_refresh_bf16, kSmall)->Unit(benchmark::kMicrosecond);
 
 }  // namespace

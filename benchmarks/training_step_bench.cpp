@@ -5,9 +5,10 @@
 // work per step does not depend on what they contain.
 //
 // Sizes: bmpc-train's `cpu` preset at cartpole's (5/1) and walker's (24/6) observation and
-// action sizes, and the library's `small` and `1M` presets at walker's. Rows report
-// steps/s, GFLOP/s of the network products, and the machine's fp32 peak at the same
-// thread count (peak.hpp), measured in the same run.
+// action sizes, and the library's `small` and `1M` presets at walker's. Arguments: the
+// threads, and 0 for fp32 or 1 for bf16 plans (AgentConfig::precision; the label names the
+// bf16 kernel). Rows report steps/s, GFLOP/s of the network products, and the machine's
+// fp32 peak at the same thread count (peak.hpp), measured in the same run.
 //
 // BM_update_traffic counts what one update sends through the communicator of a run
 // across N processes (docs/distributed.md), for N = 2, 8 and 64: the values reduced and
@@ -52,6 +53,10 @@ void BM_training_step(benchmark::State& state) {
   ThreadPool pool(threads);
   AgentConfig config;
   config.episode_length = 500;
+  if (state.range(1) == 1) {
+    config.precision = nn::Precision::bf16;
+    state.SetLabel(nn::choose_bf16_kernel() == nn::Bf16Kernel::hardware ? "bf16, avx512bf16" : "bf16, emulated");
+  }
   Agent<D> agent(config, 100'000, pool);
   const AgentConfig& c = agent.config();
   add_random_episodes(agent);
@@ -129,7 +134,10 @@ void BM_update_traffic(benchmark::State& state) {
 
 // Iterations are a multiple of the reanalysis interval, so each row holds whole cycles.
 #define BMPC_TRAINING_STEP(D, cycles)                                                                 \
-  BENCHMARK_TEMPLATE(BM_training_step, D)->Arg(1)->Arg(2)->Iterations(10 * (cycles))->UseRealTime() \
+  BENCHMARK_TEMPLATE(BM_training_step, D)                                                          \
+      ->ArgsProduct({{1, 2}, {0, 1}})                                                               \
+      ->Iterations(10 * (cycles))                                                                   \
+      ->UseRealTime()                                                                               \
       ->Unit(benchmark::kMillisecond)
 
 BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Arg(2)->Iterations(1);
