@@ -2,8 +2,8 @@
 // obs 24 / action 6), one reanalysis plan of 60 observations, one full update at batch
 // 256 (also at the cpu preset), each on 1 and 2 threads, and one network-policy forward
 // for a single observation (in the model and in the deployed bmpc::Policy, and from the
-// full training agent with its heap size), and the bf16 weights' conversion after an
-// update. GFLOP/s counts the matrix products of the
+// full training agent with its heap size), the bf16 weights' conversion after an update,
+// and the two-hot decoding of a plan's values. GFLOP/s counts the matrix products of the
 // networks (2 · in · out per sample and layer forward, 3× for forward + backward). Each
 // row also reports, for its thread count, the machine's fp32 peak (`peak`, peak.hpp: the figure every share in
 // docs/performance.md is taken of) and plain Eigen products of the planner's shapes
@@ -238,6 +238,26 @@ void BM_refresh_bf16(benchmark::State& state) {
   state.counters["GB/s"] = benchmark::Counter(6.0 * params / 1e9, benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// The two-hot decoding of a plan's rewards or values: 101 logits for each of 512 samples,
+// argument 0 column by column (TwoHot::decode), 1 as a batch (TwoHot::decode_batch, 16
+// columns at a time); `ns/column` per decoded value.
+void BM_two_hot_decode(benchmark::State& state) {
+  const TwoHot<101> two_hot;
+  const Index n = 512;
+  const Eigen::Matrix<float, 101, Eigen::Dynamic> logits = 3.0f * Eigen::Matrix<float, 101, Eigen::Dynamic>::Random(101, n);
+  Eigen::Matrix<float, 1, Eigen::Dynamic> out(1, n);
+  for (auto _ : state) {
+    if (state.range(0) == 0) {
+      for (Index j = 0; j < n; ++j) out(0, j) = two_hot.decode(logits.col(j));
+    } else {
+      two_hot.decode_batch(logits, out);
+    }
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.counters["ns/column"] = benchmark::Counter(
+      static_cast<double>(n) * 1e-9, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+
 constexpr Dims k1M = Preset1M<24, 6>;
 constexpr Dims kSmall = PresetSmall<24, 6>;
 constexpr Dims kCpu = PresetCpu<24, 6>;
@@ -266,5 +286,6 @@ BENCHMARK_TEMPLATE(BM_deployed_policy, kSmall)->Arg(0)->Arg(1)->Unit(benchmark::
 BENCHMARK_TEMPLATE(BM_training_agent_policy, k1M)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_refresh_bf16, k1M)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_refresh_bf16, kSmall)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_two_hot_decode)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
