@@ -1,5 +1,5 @@
-// The hot paths of BMPC at docs/algorithm.md's defaults: one acting plan (1M and small presets,
-// obs 24 / action 6), one reanalysis plan of 60 observations, one full update at batch
+// The hot paths of BMPC at docs/algorithm.md's defaults: one acting plan (1M, small and 5M
+// presets, obs 24 / action 6), one reanalysis plan of 60 observations, one full update at batch
 // 256 (also at the cpu preset), each on 1 and 2 threads, and one network-policy forward
 // for a single observation (in the model and in the deployed bmpc::Policy, and from the
 // full training agent with its heap size), the bf16 weights' conversion after an update,
@@ -261,6 +261,7 @@ void BM_two_hot_decode(benchmark::State& state) {
 constexpr Dims k1M = Preset1M<24, 6>;
 constexpr Dims kSmall = PresetSmall<24, 6>;
 constexpr Dims kCpu = PresetCpu<24, 6>;
+constexpr Dims k5M = Preset5M<24, 6>;
 
 BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Arg(2)->Iterations(1);
 BENCHMARK(bench::BM_bf16_peak)->Arg(1)->Arg(2)->Iterations(1);
@@ -274,6 +275,8 @@ BENCHMARK_TEMPLATE(BM_plan_acting, k1M)->Apply(plan_args)->Unit(benchmark::kMill
 BENCHMARK_TEMPLATE(BM_plan_acting, kSmall)->Apply(plan_args)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_plan_reanalysis, k1M)->Apply(plan_args)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_plan_reanalysis, kSmall)->Apply(plan_args)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_plan_acting, k5M)->Apply(plan_args)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_TEMPLATE(BM_plan_reanalysis, k5M)->Apply(plan_args)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_TEMPLATE(BM_bf16_plan_agreement, k1M)->Iterations(1)->Unit(benchmark::kMillisecond);
 BENCHMARK_TEMPLATE(BM_bf16_plan_agreement, kSmall)->Iterations(1)->Unit(benchmark::kMillisecond);
 BENCHMARK_TEMPLATE(BM_update, k1M)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
