@@ -362,9 +362,8 @@ class Learner {
                  std::array{AdamGroup{nn::AdamStep<S>::begin(encoder, encoder_adam_), &encoder_adam_, 0},
                             AdamGroup{nn::AdamStep<S>::begin(base, rest_adam_), &rest_adam_, Encoder::param_count}});
     if (model_.config().episodic) {
-      nn::Arena<S>& grads = termination_grads();
-      if (coef < S(1)) grads *= coef;
-      nn::adam_step<S>(base, termination_adam_, model_.termination_params(), grads);
+      clipped_adam(model_.termination_params(), termination_grads(), coef,
+                   std::array{AdamGroup{nn::AdamStep<S>::begin(base, termination_adam_), &termination_adam_, 0}});
     }
     return norm;
   }
