@@ -7,16 +7,16 @@
 namespace bench {
 
 namespace {
-void blis_multiply_add(int m, int n, int k, const float* w, const float* x, float* y) {
-  float one = 1.0f;
+void blis_multiply(int m, int n, int k, const float* w, const float* x, float* y) {
+  float one = 1.0f, zero = 0.0f;
   bli_sgemm(BLIS_NO_TRANSPOSE, BLIS_NO_TRANSPOSE, m, n, k, &one, const_cast<float*>(w), 1, m,
-            const_cast<float*>(x), 1, k, &one, y, 1, m);
+            const_cast<float*>(x), 1, k, &zero, y, 1, m);
 }
 }  // namespace
 
 BlasProduct blis_product() {
   bli_thread_set_num_threads(1);
-  return {blis_multiply_add, bli_arch_string(bli_arch_query_id())};
+  return {blis_multiply, bli_arch_string(bli_arch_query_id())};
 }
 
 }  // namespace bench

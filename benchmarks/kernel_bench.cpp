@@ -1,6 +1,6 @@
 // The layers' product kernel at the planner's shapes: nn::Gemm (the kernel this build
 // chose, BMPC_KERNELS) against Eigen's own product and, where the build found them,
-// Debian's BLIS and OpenBLAS on one thread, y += W x with W the layer's m × k weights and
+// Debian's BLIS and OpenBLAS on one thread, y = W x with W the layer's m × k weights and
 // 256 columns (one planner chunk); and nn::Gemm's tiles of the wide shapes at several
 // sizes. Run them interleaved in one process, so that they see the same machine:
 //
@@ -49,7 +49,7 @@ void rate(benchmark::State& state) {
 void BM_eigen_product(benchmark::State& state) {
   Operands o(state);
   for (auto _ : state) {
-    o.y.noalias() += o.w * o.x;
+    o.y.noalias() = o.w * o.x;
     benchmark::DoNotOptimize(o.y.data());
   }
   rate(state);
@@ -60,7 +60,7 @@ void BM_layer_product(benchmark::State& state) {
   Gemm<float> gemm(o.w.rows(), o.x.cols(), o.w.cols());
   gemm.prepare(o.w.rows(), o.w.cols());
   for (auto _ : state) {
-    gemm.multiply_add(o.w, o.x, o.y);
+    gemm.multiply(o.w, o.x, o.y);
     benchmark::DoNotOptimize(o.y.data());
   }
   rate(state);
@@ -82,7 +82,7 @@ void BM_bf16_product(benchmark::State& state) {
   bmpc::nn::Bf16Product product(m, k, n);
   product.prepare(m, k);
   for (auto _ : state) {
-    product.multiply_add(weights, o.x.data(), n, o.y.data());
+    product.multiply(weights, o.x.data(), n, o.y.data());
     benchmark::DoNotOptimize(o.y.data());
   }
   rate(state);
@@ -101,19 +101,19 @@ void bf16_shapes(benchmark::internal::Benchmark* b) {
 
 // A BLAS library's sgemm on the same operands (skipped where the build did not find it).
 void blas_product(benchmark::State& state, const bench::BlasProduct& blas) {
-  if (blas.multiply_add == nullptr) {
+  if (blas.multiply == nullptr) {
     state.SkipWithError("not found when the build was configured");
     return;
   }
   Operands o(state);
   const int m = static_cast<int>(o.w.rows()), k = static_cast<int>(o.w.cols()), n = static_cast<int>(o.x.cols());
-  blas.multiply_add(m, n, k, o.w.data(), o.x.data(), o.y.data());
+  blas.multiply(m, n, k, o.w.data(), o.x.data(), o.y.data());
   if (!o.y.isApprox(o.w * o.x, 1e-4f)) {
     state.SkipWithError("disagrees with Eigen's product");
     return;
   }
   for (auto _ : state) {
-    blas.multiply_add(m, n, k, o.w.data(), o.x.data(), o.y.data());
+    blas.multiply(m, n, k, o.w.data(), o.x.data(), o.y.data());
     benchmark::DoNotOptimize(o.y.data());
   }
   rate(state);
@@ -138,7 +138,7 @@ void BM_layer_product_tiled(benchmark::State& state) {
   const Index kib = state.range(3);
   gemm.prepare(o.w.rows(), o.w.cols(), kib == 0 ? Index{1} << 40 : kib * 1024);
   for (auto _ : state) {
-    gemm.multiply_add(o.w, o.x, o.y);
+    gemm.multiply(o.w, o.x, o.y);
     benchmark::DoNotOptimize(o.y.data());
   }
   rate(state);

@@ -7,14 +7,14 @@
 namespace bench {
 
 namespace {
-void openblas_multiply_add(int m, int n, int k, const float* w, const float* x, float* y) {
-  cblas_sgemm(CblasColMajor, CblasNoTrans, CblasNoTrans, m, n, k, 1.0f, w, m, x, k, 1.0f, y, m);
+void openblas_multiply(int m, int n, int k, const float* w, const float* x, float* y) {
+  cblas_sgemm(CblasColMajor, CblasNoTrans, CblasNoTrans, m, n, k, 1.0f, w, m, x, k, 0.0f, y, m);
 }
 }  // namespace
 
 BlasProduct openblas_product() {
   openblas_set_num_threads(1);
-  return {openblas_multiply_add, openblas_get_corename()};
+  return {openblas_multiply, openblas_get_corename()};
 }
 
 }  // namespace bench

@@ -67,22 +67,22 @@ TEST_CASE("bf16 rounding is to nearest, ties to even, and keeps what it cannot r
 TEST_CASE("the emulated bf16 product is the fp32 sum of the rounded operands' products", "[nn]") {
   bmpc::Rng rng(11);
   for (const auto& [m, k, n] : kShapes) {
-    const Matrix w = random_matrix(m, k, rng), x = random_matrix(k, n, rng), y0 = random_matrix(m, n, rng);
+    const Matrix w = random_matrix(m, k, rng), x = random_matrix(k, n, rng);
     Bf16Weights weights;
     weights.assign(w.data(), m, k, Bf16Kernel::emulated);
     CHECK(weights.rounded() == w.unaryExpr([](float v) { return bf16_rounded(v); }));
     CHECK(weights.bytes() == m * k * 4);
     Bf16Product product(m, k, n);
     product.prepare(m, k);
-    Matrix y = y0;
-    product.multiply_add(weights, x.data(), n, y.data());
-    const Eigen::MatrixXd reference = y0.cast<double>() + weights.rounded().cast<double>() *
-                                                              x.unaryExpr([](float v) { return bf16_rounded(v); }).cast<double>();
-    const Matrix bound = bounds(weights, x).array() + 1e-6f;  // and y0's rounding into the sum
+    Matrix y = Matrix::Constant(m, n, std::numeric_limits<float>::quiet_NaN());  // overwritten, not read
+    product.multiply(weights, x.data(), n, y.data());
+    const Eigen::MatrixXd reference =
+        weights.rounded().cast<double>() * x.unaryExpr([](float v) { return bf16_rounded(v); }).cast<double>();
+    const Matrix bound = bounds(weights, x).array() + 1e-6f;
     INFO("m " << m << ", k " << k << ", n " << n);
     CHECK(((y.cast<double>() - reference).cwiseAbs().cast<float>().array() <= bound.array()).all());
     // Against the fp32 product, bf16 is off by about 2⁻⁸ of the magnitudes.
-    const Matrix fp32 = y0 + w * x;
+    const Matrix fp32 = w * x;
     CHECK((y - fp32).cwiseAbs().maxCoeff() <= 0x1p-7f * (w.cwiseAbs() * x.cwiseAbs()).maxCoeff());
   }
 }
@@ -96,8 +96,8 @@ TEST_CASE("the hardware kernel is chosen exactly where the CPU has it, and weigh
   CHECK(weights.kernel() == (bf16_hardware_available() ? Bf16Kernel::hardware : Bf16Kernel::emulated));
   Bf16Product product(3, 4, 2);
   const Matrix x = Matrix::Ones(4, 2);
-  Matrix y = Matrix::Zero(3, 2);
-  product.multiply_add(weights, x.data(), 2, y.data());
+  Matrix y = Matrix::Constant(3, 2, std::numeric_limits<float>::quiet_NaN());
+  product.multiply(weights, x.data(), 2, y.data());
   CHECK(y == Matrix::Constant(3, 2, 4.0f));
 }
 
@@ -112,10 +112,11 @@ TEST_CASE("the bf16 product takes operands inside larger matrices", "[nn]") {
     reference_weights.assign(w.data(), m, k, Bf16Kernel::emulated);
     Bf16Product product(m, k, n);
     big_y.setZero();
-    product.multiply_add(weights, big_x.data(), k + 5, n, big_y.data(), m + 3);
+    big_y.topRows(m).setConstant(std::numeric_limits<float>::quiet_NaN());
+    product.multiply(weights, big_x.data(), k + 5, n, big_y.data(), m + 3);
     const Matrix x = big_x.topRows(k);
-    Matrix expected = Matrix::Zero(m, n);
-    product.multiply_add(reference_weights, x.data(), n, expected.data());
+    Matrix expected(m, n);
+    product.multiply(reference_weights, x.data(), n, expected.data());
     INFO((weights.kernel() == Bf16Kernel::hardware ? "hardware" : "emulated"));
     CHECK(((big_y.topRows(m) - expected).cwiseAbs().array() <= bounds(reference_weights, x).array() + 1e-6f).all());
     CHECK(big_y.bottomRows(3).isZero());
@@ -129,7 +130,8 @@ TEST_CASE("the AVX512-BF16 kernel agrees with the emulated bf16 product", "[.][b
   }
   bmpc::Rng rng(12);
   for (const auto& [m, k, n] : kShapes) {
-    const Matrix w = random_matrix(m, k, rng), x = random_matrix(k, n, rng), y0 = random_matrix(m, n, rng);
+    const Matrix w = random_matrix(m, k, rng), x = random_matrix(k, n, rng);
+    const Matrix y0 = Matrix::Constant(m, n, std::numeric_limits<float>::quiet_NaN());
     Bf16Weights on_emulated, on_hardware;
     on_emulated.assign(w.data(), m, k, Bf16Kernel::emulated);
     on_hardware.assign(w.data(), m, k, Bf16Kernel::hardware);
@@ -137,8 +139,8 @@ TEST_CASE("the AVX512-BF16 kernel agrees with the emulated bf16 product", "[.][b
     Bf16Product product(m, k, n);
     product.prepare(m, k);
     Matrix emulated = y0, hardware = y0;
-    product.multiply_add(on_emulated, x.data(), n, emulated.data());
-    product.multiply_add(on_hardware, x.data(), n, hardware.data());
+    product.multiply(on_emulated, x.data(), n, emulated.data());
+    product.multiply(on_hardware, x.data(), n, hardware.data());
     const Matrix bound = bounds(on_emulated, x).array() + 1e-6f;
     INFO("m " << m << ", k " << k << ", n " << n);
     CHECK(((hardware - emulated).cwiseAbs().array() <= bound.array()).all());
@@ -157,6 +159,6 @@ TEST_CASE("the AVX512-BF16 kernel agrees with the emulated bf16 product", "[.][b
   weights.assign(identity.data(), k, k, Bf16Kernel::hardware);
   Bf16Product product(k, k, 3);
   Matrix y = Matrix::Zero(k, 3);
-  product.multiply_add(weights, x.data(), 3, y.data());
+  product.multiply(weights, x.data(), 3, y.data());
   CHECK(y == x.unaryExpr([](float v) { return bf16_rounded(v); }));
 }

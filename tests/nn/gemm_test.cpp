@@ -1,7 +1,8 @@
 // The layers' product (nn::Gemm) against Eigen's plain product, on whichever kernel this
 // build uses (libxsmm's or Eigen's, CMake option BMPC_KERNELS): whole panels, the columns
 // left over, matrix-vector products, operands with strides, and weights cut into tiles
-// (or too finely cut for the accelerated path).
+// (or too finely cut for the accelerated path). y = W x starts from a y of NaNs: a path
+// that read y, or added to it, would leave NaNs.
 
 #include <algorithm>
 #include <catch2/catch.hpp>
@@ -20,7 +21,7 @@ TEST_CASE("the build uses the kernel its configuration chose", "[nn]") {
 #endif
 }
 
-TEMPLATE_TEST_CASE("Gemm::multiply_add matches Eigen's product", "[nn]", float, double) {
+TEMPLATE_TEST_CASE("Gemm::multiply matches Eigen's product and overwrites y", "[nn]", float, double) {
   using S = TestType;
   using Matrix = Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>;
   const auto [m, k, n] = GENERATE(table<Index, Index, Index>({
@@ -31,16 +32,18 @@ TEMPLATE_TEST_CASE("Gemm::multiply_add matches Eigen's product", "[nn]", float, 
       {384, 384, 128}, // weights cut into tiles
       {17, 5, 1},      // a matrix-vector product
   }));
-  const Matrix w = Matrix::Random(m, k), x = Matrix::Random(k, n), y0 = Matrix::Random(m, n);
-  const Matrix expected = y0 + w * x;
+  const Matrix w = Matrix::Random(m, k), x = Matrix::Random(k, n);
+  const Matrix y0 = Matrix::Constant(m, n, std::numeric_limits<S>::quiet_NaN());
+  const Matrix expected = w * x;
   const S tolerance = std::is_same_v<S, float> ? S(1e-5) : S(1e-12);
   for (const bool reserved : {true, false}) {
     Gemm<S> gemm;
     if (reserved) gemm.reserve(512, 512, 512);
     gemm.prepare(m, k);
     Matrix y = y0;
-    gemm.multiply_add(w, x, y);
+    gemm.multiply(w, x, y);
     INFO("m " << m << ", k " << k << ", n " << n << (reserved ? ", reserved" : ", not reserved"));
+    CHECK(y.allFinite());
     CHECK((y - expected).cwiseAbs().maxCoeff() <= tolerance * S(k));
   }
   // Operands inside larger matrices (strides other than their rows) take the Eigen path
@@ -52,7 +55,8 @@ TEMPLATE_TEST_CASE("Gemm::multiply_add matches Eigen's product", "[nn]", float, 
   auto y_view = big_y.topRows(m);
   Gemm<S> gemm(512, 512, 512);
   gemm.prepare(m, k);
-  gemm.multiply_add(w, x_view, y_view);
+  gemm.multiply(w, x_view, y_view);
+  CHECK(big_y.topRows(m).allFinite());
   CHECK((big_y.topRows(m) - expected).cwiseAbs().maxCoeff() <= tolerance * S(k));
   CHECK(big_y.bottomRows(2).isZero());
 }
@@ -92,6 +96,7 @@ TEST_CASE("transpose_into copies the transpose, whole blocks and edges", "[nn]")
 }
 
 TEMPLATE_TEST_CASE("Gemm cuts large weights into tiles and gives the same product", "[nn]", float, double) {
+  // Tiles of W's first columns write y, the tiles after them add to it.
   using S = TestType;
   using Matrix = Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>;
   // {m, k, n, tile KiB, tiles expected on the accelerated path (float, double)}
@@ -101,16 +106,18 @@ TEMPLATE_TEST_CASE("Gemm cuts large weights into tiles and gives the same produc
       {512, 518, 256, 512, 3, 5},  // the 5M preset's first hidden layer as on a 1 MiB L2
       {384, 384, 64, 1, 0, 0},     // more tiles than a shape may have: Eigen's kernel
   }));
-  const Matrix w = Matrix::Random(m, k), x = Matrix::Random(k, n), y0 = Matrix::Random(m, n);
-  const Matrix expected = y0 + w * x;
+  const Matrix w = Matrix::Random(m, k), x = Matrix::Random(k, n);
+  const Matrix y0 = Matrix::Constant(m, n, std::numeric_limits<S>::quiet_NaN());
+  const Matrix expected = w * x;
   const S tolerance = std::is_same_v<S, float> ? S(1e-5) : S(1e-12);
   Gemm<S> gemm(512, 512, 520);
   gemm.prepare(m, k, kib * 1024);
   const int tiles = std::is_same_v<S, float> ? tiles_float : tiles_double;
   CHECK(gemm.tiles(m, k) == (Gemm<S>::accelerated() ? tiles : 0));
   Matrix y = y0;
-  gemm.multiply_add(w, x, y);
+  gemm.multiply(w, x, y);
   INFO("m " << m << ", k " << k << ", n " << n << ", tiles of " << kib << " KiB");
+  CHECK(y.allFinite());
   CHECK((y - expected).cwiseAbs().maxCoeff() <= tolerance * S(k));
 }
 
@@ -127,7 +134,8 @@ TEST_CASE("Gemm's default tile holds half the L2 cache", "[nn]") {
   thin.prepare(8, 8, 0);
   CHECK(thin.tiles(8, 8) == (Gemm<float>::accelerated() ? 8 : 0));
   const Eigen::MatrixXf w = Eigen::MatrixXf::Random(8, 8), x = Eigen::MatrixXf::Random(8, 128);
-  Eigen::MatrixXf y = Eigen::MatrixXf::Zero(8, 128);
-  thin.multiply_add(w, x, y);
+  Eigen::MatrixXf y = Eigen::MatrixXf::Constant(8, 128, std::numeric_limits<float>::quiet_NaN());
+  thin.multiply(w, x, y);
+  CHECK(y.allFinite());
   CHECK((y - w * x).cwiseAbs().maxCoeff() <= 1e-5f * 8);
 }

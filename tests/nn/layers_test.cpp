@@ -1,6 +1,9 @@
-// Forward values of LayerNorm, Mish, SimNorm and Linear against hand-computed numbers.
+// Forward values of LayerNorm, Mish, SimNorm and Linear against hand-computed numbers, and
+// NormedLinear against its parts one after another.
 
 #include <catch2/catch.hpp>
+#include <cmath>
+#include <limits>
 
 #include "bmpc/nn.hpp"
 #include "support/finite_difference.hpp"
@@ -124,4 +127,46 @@ TEST_CASE("NormedLinear dropout is inverted, seeded and training-only", "[nn][dr
   CHECK_THAT(fraction, WithinAbs(0.25, 0.03));
   CHECK(((tape_a.mask.array() == 0.0) || (tape_a.mask.array() == 1.0 / 0.75)).all());
   CHECK_THROWS_AS(layer.set_dropout(1.0), ConfigError);
+}
+
+TEST_CASE("NormedLinear adds the Linear's bias in its LayerNorm pass: the same as the layers one after another",
+          "[nn][linear]") {
+  constexpr int In = 20, Out = 48;
+  using Layer = NormedLinear<In, Out>;
+  const Index n = 70;  // a whole panel of the accelerated product and columns left over
+  Rng rng(21);
+  Arena<double> p(Layer::param_count);
+  test::fill_normal(p, rng);  // biases and gains away from their initial 0 and 1
+  Batch<double, In> x(In, n);
+  test::fill_normal(x, rng);
+  Batch<double, Out> pre(Out, n);
+  Linear<In, Out>{}.forward<double>(p.data(), x, pre);
+  // LayerNorm, then Mish, of the Linear's output (with dropout's mask applied first).
+  const auto reference = [&](const Batch<double, Out>& linear) {
+    Batch<double, Out> normed(Out, n);
+    LayerNorm<Out>{}.forward<double>(p.data() + Layer::ln_offset, linear, normed);
+    return Batch<double, Out>(normed.unaryExpr([](double v) { return v * std::tanh(std::log1p(std::exp(v))); }));
+  };
+  const Batch<double, Out> expected = reference(pre);
+  Batch<double, Out> y(Out, n);
+  Layer layer;
+  SECTION("inference, by Eigen and on a Gemm") {
+    layer.forward<double>(p.data(), x, y);
+    CHECK((y - expected).cwiseAbs().maxCoeff() <= 1e-12);
+    Gemm<double> gemm(Out, n, In);
+    gemm.prepare(Out, In);
+    y.setConstant(std::numeric_limits<double>::quiet_NaN());
+    layer.forward<double>(p.data(), x, y, &gemm);
+    CHECK((y - expected).cwiseAbs().maxCoeff() <= 1e-12);
+  }
+  SECTION("training, without and with dropout") {
+    TrainingProducts<double> products;
+    Layer::Tape<double> tape;
+    layer.forward_train<double>(p.data(), x, y, tape, rng, &products);
+    CHECK((y - expected).cwiseAbs().maxCoeff() <= 1e-12);
+    layer.set_dropout(0.2);
+    layer.forward_train<double>(p.data(), x, y, tape, rng, &products);
+    const Batch<double, Out> masked = pre.cwiseProduct(tape.mask);
+    CHECK((y - reference(masked)).cwiseAbs().maxCoeff() <= 1e-12);
+  }
 }

@@ -1,6 +1,6 @@
 #pragma once
 /// \file
-/// \brief bf16 products: y += bf16(W) bf16(x) with fp32 accumulation, emulated on every
+/// \brief bf16 products: y = bf16(W) bf16(x) with fp32 accumulation, emulated on every
 /// CPU and with `vdpbf16ps` where the CPU has AVX512-BF16.
 ///
 /// The numerics are defined by the emulated product: W and x are rounded to bf16 (round
@@ -133,7 +133,7 @@ class Bf16Weights {
   std::vector<std::uint32_t> packed_;
 };
 
-/// \brief y += bf16(W) bf16(x) on one kernel, allocation-free once reserved.
+/// \brief y = bf16(W) bf16(x) on one kernel, allocation-free once reserved.
 ///
 /// Not thread-safe: one per thread, as Gemm.
 class Bf16Product {
@@ -155,20 +155,20 @@ class Bf16Product {
   /// Prepares the emulated path's fp32 kernel for an m × k W (as Gemm::prepare).
   void prepare(Index m, Index k) noexcept { gemm_.prepare(m, k); }
 
-  /// y (m × n, column-major, leading dimension m) += bf16(W) bf16(x), x k × n
+  /// y (m × n, column-major, leading dimension m) = bf16(W) bf16(x), x k × n
   /// (column-major, leading dimension k), on the kernel `w` is laid out for; n ≤ the
   /// reserved max_n.
-  void multiply_add(const Bf16Weights& w, const float* x, Index n, float* y) noexcept {
-    multiply_add(w, x, w.cols(), n, y, w.rows());
+  void multiply(const Bf16Weights& w, const float* x, Index n, float* y) noexcept {
+    multiply(w, x, w.cols(), n, y, w.rows());
   }
   /// The same with leading dimensions ldx ≥ k of x and ldy ≥ m of y.
-  void multiply_add(const Bf16Weights& w, const float* x, Index ldx, Index n, float* y, Index ldy) noexcept {
+  void multiply(const Bf16Weights& w, const float* x, Index ldx, Index n, float* y, Index ldy) noexcept {
     const Index m = w.rows(), k = w.cols();
     BMPC_ASSERT(k <= max_k_ && n <= max_n_, "Bf16Product: more than the reserved scratch");
 #if defined(BMPC_BF16_KERNEL)
     if (w.kernel() == Bf16Kernel::hardware) {
       pack_pairs(x, k, ldx, n, x_pairs_.data());
-      hardware_multiply_add(w, x_pairs_.data(), n, y, ldy);
+      hardware_multiply(w, x_pairs_.data(), n, y, ldy);
       return;
     }
 #endif
@@ -177,7 +177,7 @@ class Bf16Product {
       for (Index i = 0; i < k; ++i) xr(i, j) = bf16_rounded(x[j * ldx + i]);
     }
     Eigen::Map<DynamicMatrix<float>, 0, Eigen::OuterStride<>> ym(y, m, n, Eigen::OuterStride<>(ldy));
-    gemm_.multiply_add(w.rounded(), xr, ym);
+    gemm_.multiply(w.rounded(), xr, ym);
   }
 
  private:
@@ -206,14 +206,13 @@ class Bf16Product {
     }
   }
 
-  // R blocks of 16 rows × C columns of y, accumulated over every pair of W's columns.
+  // R blocks of 16 rows × C columns of y, the sum over every pair of W's columns.
   template <int R, int C>
   BMPC_BF16_TARGET static void tile(const std::uint32_t* w, Index pairs, const std::uint32_t* x, float* y, Index ldy,
                                     __mmask16 last_mask) noexcept {
     __m512 acc[R][C];
     for (int r = 0; r < R; ++r) {
-      const __mmask16 mask = r + 1 == R ? last_mask : static_cast<__mmask16>(0xffff);
-      for (int c = 0; c < C; ++c) acc[r][c] = _mm512_maskz_loadu_ps(mask, y + c * ldy + r * 16);
+      for (int c = 0; c < C; ++c) acc[r][c] = _mm512_setzero_ps();
     }
     for (Index p = 0; p < pairs; ++p) {
       __m512i wv[R];
@@ -244,7 +243,7 @@ class Bf16Product {
 
   // Strips of 64 rows, each over every column: a strip of W (64 × k bf16) stays in the
   // cache while the columns of x stream by.
-  static void hardware_multiply_add(const Bf16Weights& w, const std::uint32_t* x, Index n, float* y, Index ldy) noexcept {
+  static void hardware_multiply(const Bf16Weights& w, const std::uint32_t* x, Index n, float* y, Index ldy) noexcept {
     static constexpr auto table = all_tiles(std::make_integer_sequence<int, kBlocks>{});
     const Index m = w.rows(), pairs = w.pairs(), blocks = w.row_blocks();
     for (Index b = 0; b < blocks; b += kBlocks) {
@@ -296,15 +295,15 @@ struct Bf16LayerProduct {
   Bf16Product* product = nullptr;       ///< the workspace's scratch
   const Bf16Weights* weights = nullptr; ///< the layer's W in bf16, for the kernel that computes it
 
-  /// y += bf16(W) bf16(x); `w` (the fp32 W) only gives the shape to check.
+  /// y = bf16(W) bf16(x); `w` (the fp32 W) only gives the shape to check.
   template <typename W, typename X, typename Y>
-  void multiply_add([[maybe_unused]] const W& w, const X& x, Y& y) noexcept {
+  void multiply([[maybe_unused]] const W& w, const X& x, Y& y) noexcept {
     BMPC_ASSERT(w.rows() == weights->rows() && w.cols() == weights->cols() && x.rows() == w.cols() &&
                     y.rows() == w.rows() && y.cols() == x.cols(),
                 "Bf16LayerProduct: shapes do not match");
     BMPC_ASSERT((x.rows() == 1 || x.rowStride() == 1) && (y.rows() == 1 || y.rowStride() == 1),
                 "Bf16LayerProduct: columns of contiguous values");
-    product->multiply_add(*weights, x.data(), x.colStride(), x.cols(), y.data(), y.colStride());
+    product->multiply(*weights, x.data(), x.colStride(), x.cols(), y.data(), y.colStride());
   }
 };
 
@@ -332,8 +331,8 @@ inline Bf16Kernel choose_bf16_kernel() {
     on_hardware.assign(w.data(), m, k, Bf16Kernel::hardware);
     Bf16Product product(m, k, n);
     DynamicMatrix<float> emulated = DynamicMatrix<float>::Zero(m, n), hardware = emulated;
-    product.multiply_add(on_emulated, x.data(), n, emulated.data());
-    product.multiply_add(on_hardware, x.data(), n, hardware.data());
+    product.multiply(on_emulated, x.data(), n, emulated.data());
+    product.multiply(on_hardware, x.data(), n, hardware.data());
     for (Index j = 0; j < n; ++j) {
       for (Index i = 0; i < m; ++i) {
         float magnitude = 0;

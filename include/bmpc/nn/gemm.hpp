@@ -12,7 +12,9 @@
 /// cache and generates a kernel per tile shape, each working on panels of kPanel
 /// columns of x in place (leading dimensions m, k and m). A product runs tile by tile,
 /// each tile over every panel, so a tile is read from memory once per product. The
-/// columns left over after whole panels go through Eigen's kernel.
+/// tiles of W's first columns write y (β = 0: y is not read first, nor zeroed), the
+/// tiles after them add to it. The columns left over after whole panels go through
+/// Eigen's kernel.
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -29,7 +31,7 @@
 
 namespace bmpc::nn {
 
-/// \brief A reusable product engine for y += W x with W column-major.
+/// \brief A reusable product engine for y = W x with W column-major (and y += W xᵀ).
 ///
 /// Default-constructed, it falls back to Eigen's product (which allocates). Sized with
 /// reserve(), products up to max_rows × max_cols with inner size up to max_depth use
@@ -82,7 +84,7 @@ class Gemm {
   /// generated for each tile shape. A no-op on the Eigen path, for a shape already kept
   /// and once kMaxShapes shapes are kept; a shape that cannot be planned (more than
   /// kMaxTiles tiles, or no kernel) is kept as Eigen's, so that it is not tried again.
-  /// Call it at construction for every layer shape: multiply_add() only looks the plan up
+  /// Call it at construction for every layer shape: multiply() only looks the plan up
   /// here, so it neither allocates nor takes libxsmm's registry lock.
   /// A shape already kept keeps its first plan.
   void prepare(Index m, Index k, Index tile_bytes = default_tile_bytes()) noexcept {
@@ -109,17 +111,17 @@ class Gemm {
     return shape != nullptr ? shape->count : 0;
   }
 
-  /// y += W x. W: m × k (any column-major dense object with unit inner stride),
-  /// x: k × n, y: m × n.
+  /// y = W x, y's values before not read. W: m × k (any column-major dense object with
+  /// unit inner stride), x: k × n, y: m × n.
   template <typename W, typename X, typename Y>
-  void multiply_add(const W& w, const X& x, Y& y) noexcept {
+  void multiply(const W& w, const X& x, Y& y) noexcept {
     const Index m = w.rows(), k = w.cols(), n = x.cols();
     BMPC_ASSERT(x.rows() == k && y.rows() == m && y.cols() == n, "Gemm: shapes do not match");
     // The kernel reads every operand as column-major; Eigen stores 1-row matrices
     // row-major, and those products are matrix-vector ones anyway.
     constexpr bool column_major = !W::IsRowMajor && !X::IsRowMajor && !Y::IsRowMajor;
     if (n == 1) {
-      y.col(0).noalias() += w * x.col(0);  // matrix-vector: Eigen allocates nothing here
+      y.col(0).noalias() = w * x.col(0);  // matrix-vector: Eigen allocates nothing here
       return;
     }
     Index done = 0;
@@ -143,9 +145,9 @@ class Gemm {
     if (done > 0) {  // the columns left over
       auto x_rest = x.rightCols(n - done);
       auto y_rest = y.rightCols(n - done);
-      eigen_multiply_add(w, x_rest, y_rest);
+      eigen_multiply(w, x_rest, y_rest);
     } else {
-      eigen_multiply_add(w, x, y);
+      eigen_multiply(w, x, y);
     }
   }
 
@@ -179,31 +181,32 @@ class Gemm {
 
  private:
   template <typename W, typename X, typename Y>
-  void eigen_multiply_add(const W& w, const X& x, Y& y) noexcept {
+  void eigen_multiply(const W& w, const X& x, Y& y) noexcept {
     const Index m = w.rows(), k = w.cols(), n = x.cols();
     constexpr bool column_major = !W::IsRowMajor && !X::IsRowMajor && !Y::IsRowMajor;
     if (column_major && n > 1 && blocking_ != nullptr && m <= max_rows_ && n <= max_cols_ &&
         k <= max_depth_) {
+      y.setZero();  // Eigen's kernel adds to y
       Kernel::run(m, n, k, w.data(), w.outerStride(), x.data(), x.outerStride(), y.data(), 1,
                   y.outerStride(), S(1), *blocking_, nullptr);
     } else {
-      y.noalias() += w * x;
+      y.noalias() = w * x;
     }
   }
 
 #if defined(BMPC_WITH_LIBXSMM)
   using KernelFn = std::conditional_t<std::is_same_v<S, float>, libxsmm_smmfunction, libxsmm_dmmfunction>;
-  // y(rows × kPanel) += W(rows × depth) x(depth × kPanel), column-major, leading
+  // y(rows × kPanel) = β y + W(rows × depth) x(depth × kPanel), column-major, leading
   // dimensions m, k and m: the tile works on the operands in place. With n_t > 0, x is
   // read transposed from an n_t × k matrix (leading dimension n_t).
-  static KernelFn generate(Index rows, Index depth, Index m, Index k, Index n_t) noexcept {
+  static KernelFn generate(Index rows, Index depth, Index m, Index k, Index n_t, bool add) noexcept {
     if constexpr (!accelerated()) {
       return nullptr;
     } else {
       const libxsmm_blasint mm = static_cast<libxsmm_blasint>(rows), nn = static_cast<libxsmm_blasint>(kPanel),
                             kk = static_cast<libxsmm_blasint>(depth), lda = static_cast<libxsmm_blasint>(m),
                             ldb = static_cast<libxsmm_blasint>(n_t > 0 ? n_t : k);
-      const S alpha = 1, beta = 1;
+      const S alpha = 1, beta = add ? 1 : 0;
       const int flags = n_t > 0 ? LIBXSMM_GEMM_FLAG_TRANS_B : LIBXSMM_GEMM_FLAG_NONE, prefetch = LIBXSMM_PREFETCH_NONE;
       if constexpr (std::is_same_v<S, float>) {
         return libxsmm_smmdispatch(mm, nn, kk, &lda, &ldb, &lda, &alpha, &beta, &flags, &prefetch);
@@ -214,7 +217,7 @@ class Gemm {
   }
 #else
   using KernelFn = void (*)(const S*, const S*, S*);
-  static KernelFn generate(Index, Index, Index, Index, Index) noexcept { return nullptr; }
+  static KernelFn generate(Index, Index, Index, Index, Index, bool) noexcept { return nullptr; }
 #endif
 
   struct Tile {
@@ -223,7 +226,7 @@ class Gemm {
   };
   struct Shape {
     Index m = 0, k = 0;
-    Index n_t = 0;  // 0: y += W x; > 0: y += W xᵀ with x of n_t rows
+    Index n_t = 0;  // 0: y = W x; > 0: y += W xᵀ with x of n_t rows
     std::array<Tile, kMaxTiles> tiles{};
     int count = 0;
   };
@@ -236,7 +239,8 @@ class Gemm {
 
   // Cuts W into tiles of at most tile_bytes: first rows (in multiples of 16, a vector
   // register's floats on AVX-512), then, when 16 rows of W are already too many bytes,
-  // columns too. False when the path is off or a kernel is not made.
+  // columns too. A row's tiles run in column order; in y = W x the first writes y, the
+  // others add to it. False when the path is off or a kernel is not made.
   static bool plan(Shape& shape, Index tile_bytes) noexcept {
     if constexpr (!accelerated()) {
       return false;
@@ -250,7 +254,8 @@ class Gemm {
       for (Index row = 0; row < m; row += rows) {
         for (Index col = 0; col < k; col += depth) {
           if (shape.count == kMaxTiles) return false;
-          const KernelFn f = generate(std::min(rows, m - row), std::min(depth, k - col), m, k, shape.n_t);
+          const bool add = shape.n_t > 0 || col > 0;
+          const KernelFn f = generate(std::min(rows, m - row), std::min(depth, k - col), m, k, shape.n_t, add);
           if (f == nullptr) return false;
           shape.tiles[shape.count++] = {row, col, f};
         }
@@ -298,7 +303,7 @@ void transpose_into(const Src& src, Dst&& dst) noexcept {
 
 /// \brief What one thread's training forwards and backwards compute their products
 /// with: a Gemm, whose kernels are made on a shape's first use (allocating then), and
-/// the scratch of the copy of Wᵀ that turns dx = Wᵀ d into a y += W x product.
+/// the scratch of the copy of Wᵀ that turns dx = Wᵀ d into a y = W x product.
 /// \tparam S scalar type
 template <typename S>
 struct TrainingProducts {

@@ -61,10 +61,12 @@ class LayerNorm {
     }
   }
 
-  /// Normalises `y` in place; with a tape, keeps what backward needs. `then(column, j)`
-  /// runs on each normalised column while it is in the cache (the layer's activation).
+  /// Normalises `y` in place, `input_bias` (Width values, or nullptr) added to each
+  /// column first: the bias of the Linear before it, folded into this pass. With a
+  /// tape, keeps what backward needs. `then(column, j)` runs on each normalised column
+  /// while it is in the cache (the layer's activation).
   template <typename S, typename Y, typename Then = NoColumnStep>
-  void normalize(const S* params, Y& y, Tape<S>* tape, Then&& then = {}) const noexcept {
+  void normalize(const S* params, const S* input_bias, Y& y, Tape<S>* tape, Then&& then = {}) const noexcept {
     const Eigen::Map<const Eigen::Array<S, Width, 1>> gain(params);
     const Eigen::Map<const Eigen::Array<S, Width, 1>> bias(params + Width);
     const S eps_s = static_cast<S>(eps);
@@ -72,8 +74,15 @@ class LayerNorm {
     for (Index j = 0; j < y.cols(); ++j) {
       // A column of fixed size: unrolled reductions, no run-time loop bounds.
       Eigen::Map<Eigen::Array<S, Width, 1>> col(y.col(j).data());
-      const S mean = col.mean();
-      col -= mean;
+      S mean;
+      if (input_bias != nullptr) {  // as many passes over the column as without it
+        const Eigen::Map<const Eigen::Array<S, Width, 1>> shift(input_bias);
+        mean = (col + shift).mean();
+        col = col + shift - mean;
+      } else {
+        mean = col.mean();
+        col -= mean;
+      }
       const S rstd = S(1) / std::sqrt(col.square().mean() + eps_s);
       col *= rstd;
       if (tape != nullptr) {
@@ -108,7 +117,7 @@ class LayerNorm {
   void forward(const S* params, ConstBatchRef<S, Width> x, BatchRef<S, Width> y,
                Unused /*gemm*/ = nullptr) const noexcept {
     y = x;
-    normalize<S>(params, y, nullptr);
+    normalize<S>(params, nullptr, y, nullptr);
   }
 
   /// y = LayerNorm(x), keeping in `tape` what backward needs.
@@ -118,7 +127,7 @@ class LayerNorm {
     tape.xhat.resize(Width, x.cols());
     tape.rstd.resize(1, x.cols());
     y = x;
-    normalize<S>(params, y, &tape);
+    normalize<S>(params, nullptr, y, &tape);
   }
 
   /// Backward of forward_train: dg and db accumulated into `grads`, dL/dx into `*dx` if set.

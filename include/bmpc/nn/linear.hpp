@@ -56,17 +56,12 @@ class Linear {
     init_linear(params, params + weight_count, In, Out, rng, is_last, options);
   }
 
-  /// y = W x + b; W x by `product` (a reserved Gemm, which allocates nothing, or a
-  /// Bf16LayerProduct), or by Eigen without one.
+  /// y = W x + b.
   template <typename S, typename Product = Gemm<S>>
   void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
                Product* product = nullptr) const noexcept {
-    y.colwise() = bias(params);
-    if (product != nullptr) {
-      product->multiply_add(weight(params), x, y);
-    } else {
-      y.noalias() += weight(params) * x;
-    }
+    multiply(params, x, y, product);
+    y.colwise() += bias(params);
   }
 
   /// Same as forward, W x on `products` when given: nothing to record, no randomness.
@@ -74,16 +69,29 @@ class Linear {
   void forward_train(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
                      Tape<S>& /*tape*/, Rng& /*rng*/, TrainingProducts<S>* products = nullptr) const {
     train_product(params, x, y, products);
+    y.colwise() += bias(params);
   }
 
-  /// forward on `products`' Gemm, its kernel for this shape made here on first use (or
+  /// y = W x without the bias (NormedLinear adds it in its LayerNorm pass): by `product`
+  /// (a reserved Gemm, which allocates nothing, or a Bf16LayerProduct), or by Eigen
+  /// without one.
+  template <typename S, typename Product = Gemm<S>>
+  static void multiply(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y, Product* product) noexcept {
+    if (product != nullptr) {
+      product->multiply(weight(params), x, y);
+    } else {
+      y.noalias() = weight(params) * x;
+    }
+  }
+
+  /// multiply on `products`' Gemm, its kernel for this shape made here on first use (or
   /// by Eigen without it): a training forward's product.
   template <typename S>
   static void train_product(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
                             TrainingProducts<S>* products) {
     Gemm<S>* gemm = products != nullptr ? &products->gemm : nullptr;
     if (gemm != nullptr) gemm->prepare(Out, In);
-    Linear{}.forward(params, x, y, gemm);
+    multiply(params, x, y, gemm);
   }
 
   /// Accumulates dW += dy xᵀ and db += Σ_columns dy into `grads`; writes dx = Wᵀ dy
@@ -117,8 +125,7 @@ class Linear {
       auto w_t = products->scratch(In, Out);
       transpose_into(weight(params), w_t);
       gemm.prepare(In, Out);
-      dx->setZero();
-      gemm.multiply_add(w_t, d, *dx);
+      gemm.multiply(w_t, d, *dx);
     }
   }
 };

@@ -77,13 +77,15 @@ class NormedLinear {
     norm_.init(params + ln_offset, rng, is_last, options);
   }
 
-  /// Inference forward, without dropout; the product as Linear::forward's.
+  /// Inference forward, without dropout; the product as Linear::multiply's.
   template <typename S, typename Product = Gemm<S>>
   void forward(const S* params, ConstBatchRef<S, In> x, BatchRef<S, Out> y,
                Product* product = nullptr) const noexcept {
-    linear_.forward(params, x, y, product);
-    // The activation on each column right after its LayerNorm, while it is in the cache.
-    norm_.template normalize<S>(params + ln_offset, y, nullptr, [](auto& column, Index) { Act::forward_column(column); });
+    Linear<In, Out>::multiply(params, x, y, product);
+    // The Linear's bias added, and the activation run, in the LayerNorm's pass over each
+    // column, while it is in the cache.
+    norm_.template normalize<S>(params + ln_offset, Linear<In, Out>::bias(params).data(), y, nullptr,
+                                [](auto& column, Index) { Act::forward_column(column); });
   }
 
   /// Training forward: dropout drawn from `rng`, and what backward needs kept in `tape`;
@@ -93,20 +95,22 @@ class NormedLinear {
                      Tape<S>& tape, Rng& rng, TrainingProducts<S>* products = nullptr) const {
     const Index n = x.cols();
     Linear<In, Out>::train_product(params, x, y, products);
+    const S* input_bias = Linear<In, Out>::bias(params).data();  // added in the LayerNorm's pass, unless dropout needs it first
     if (dropout_ > 0.0) {
       const S keep_scale = static_cast<S>(1.0 / (1.0 - dropout_));
       tape.mask.resize(Out, n);
       for (Index i = 0; i < tape.mask.size(); ++i) {
         tape.mask.data()[i] = rng.uniform() < dropout_ ? S(0) : keep_scale;
       }
-      y.array() *= tape.mask.array();
+      y.array() = (y.colwise() + Linear<In, Out>::bias(params)).array() * tape.mask.array();
+      input_bias = nullptr;
     } else {
       tape.mask.resize(Out, 0);
     }
     tape.ln.xhat.resize(Out, n);
     tape.ln.rstd.resize(1, n);
     if constexpr (Act::needs_input) tape.slope.resize(Out, n);
-    norm_.template normalize<S>(params + ln_offset, y, &tape.ln, [&](auto& column, Index j) {
+    norm_.template normalize<S>(params + ln_offset, input_bias, y, &tape.ln, [&](auto& column, Index j) {
       if constexpr (Act::needs_input) {
         Act::forward_column_with_slope(column, tape.slope.col(j).array());
       } else {
