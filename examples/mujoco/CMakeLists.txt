@@ -268,6 +268,10 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
       "sed 's/| bf16 | 100,000 | 872.4 ± 1.1 |/| bf16 | 100,000 | 872.5 ± 1.1 |/' ${results_docs}/results.md > ${run_dir}_results_bf16.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_results_bf16.md ${results_docs}/results")
     set_tests_properties("check_results: a changed number of the bf16 table is found" PROPERTIES
       PASS_REGULAR_EXPRESSION "bf16, cartpole-swingup-bmpc-cpu-s1-bf16, .*'MPC, last' reads '872.5 ± 1.1', the CSVs give '872.4 ± 1.1'")
+    add_test(NAME "check_results: a changed number along the curves is found" COMMAND bash -c
+      "sed 's/| 510.6 | 108.3 | -402.3 |/| 510.6 | 108.3 | -402.4 |/' ${results_docs}/results.md > ${run_dir}_results_along.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_results_along.md ${results_docs}/results")
+    set_tests_properties("check_results: a changed number along the curves is found" PROPERTIES
+      PASS_REGULAR_EXPRESSION "curves, cheetah-run, tdmpc2, cpu, 1: 'network − MPC' reads '-402.4', the CSVs give '-402.3'")
     add_test(NAME "plot_curves: learning curve PNG" COMMAND ${SYSTEM_PYTHON3}
       ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir} ${run_dir}_resumed --out ${run_dir}/curves.png)
     set_tests_properties("plot_curves: learning curve PNG" PROPERTIES FIXTURES_REQUIRED "dmc_run;dmc_resumed"
@@ -286,14 +290,14 @@ if(BMPC_BUILD_TESTS AND "3x1" IN_LIST BMPC_DMC_SIZES AND "cpu" IN_LIST BMPC_DMC_
         FIXTURES_REQUIRED "dmc_sweep;dmc_tdmpc2" PASS_REGULAR_EXPRESSION
         "wrote .*gap.png.*\\| pendulum-swingup \\| bmpc \\| cpu \\| 1, 2 \\| 500 \\| [0-9.]+ \\[[0-9.-]+, [0-9.-]+\\] \\|.*\\| 794.7 \\| 611.6 \\|.*\\| pendulum-swingup \\| tdmpc2 \\| cpu \\| 1 \\| 1,000 \\| [0-9.]+ ± [0-9.]+ \\|")
     endif()
-    # The tables plot_curves.py writes are the ones check_results.py reads: two seeds' row
-    # and their times recomputed from their run folders, the row found wrong once its
-    # interval is changed.
+    # The tables plot_curves.py writes are the ones check_results.py reads: two seeds' row,
+    # their times and their row along the curves recomputed from their run folders (each
+    # table under its heading), the row found wrong once its interval is changed.
     add_test(NAME "check_results: a two-seed row from plot_curves.py agrees with its runs" COMMAND bash -c
-      "${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1 ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2 --out ${run_dir}_sweep/two.png --markdown ${run_dir}_sweep/two.md && (echo '## Returns at 100k steps' && sed '/^$/q' ${run_dir}_sweep/two.md && echo '## Time' && sed '1,/^$/d' ${run_dir}_sweep/two.md) > ${run_dir}_sweep/two_results.md && ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_sweep/two_results.md ${run_dir}_sweep && sed -i 's/ \\[/ [1/' ${run_dir}_sweep/two_results.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_sweep/two_results.md ${run_dir}_sweep")
+      "${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/plot_curves.py ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s1 ${run_dir}_sweep/pendulum-swingup-bmpc-cpu-s2 --out ${run_dir}_sweep/two.png --markdown ${run_dir}_sweep/two.md --along 500 && awk 'BEGIN { split(\"## Returns at 100k steps|## Time|## Along the curves\", heading, \"|\") } NR == 1 || previous == \"\" { print heading[++i] } { print; previous = $0 }' ${run_dir}_sweep/two.md > ${run_dir}_sweep/two_results.md && ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_sweep/two_results.md ${run_dir}_sweep && sed -i 's/ \\[/ [1/' ${run_dir}_sweep/two_results.md && ! ${SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_results.py ${run_dir}_sweep/two_results.md ${run_dir}_sweep")
     set_tests_properties("check_results: a two-seed row from plot_curves.py agrees with its runs" PROPERTIES
       FIXTURES_REQUIRED dmc_sweep PASS_REGULAR_EXPRESSION
-      "all 1 rows agree with their CSVs, and all 2 rows of the time table.*'MPC, last' reads '[0-9.]+ \\[1[0-9.-]+, [0-9.-]+\\]', the CSVs give")
+      "all 1 rows agree with their CSVs, and all 2 rows of the time table, and all 1 along the curves.*'MPC, last' reads '[0-9.]+ \\[1[0-9.-]+, [0-9.-]+\\]', the CSVs give")
   endif()
 endif()
 bmpc_label_folder_tests(mujoco)

@@ -12,8 +12,11 @@ table under "## Time" names a run (<task>-<recipe>-<preset>-s<seed>); its wall t
 rates are recomputed from the same CSV (time_cells). Every row of the table under "## Plans
 in bf16" names a run; its precision (agent.precision of its <run>.toml, fp32 when it has
 none), steps and last and best evaluations are recomputed the same way (a file without
-that section has no such table). Prints the rows
-checked; exits 1 naming each cell that disagrees.
+that section has no such table). Every row of the table under "## Along the curves" names
+a task, recipe, preset, seeds and an evaluation step of every seed; its returns there,
+the network policy's minus the planner's and the published means at that step are
+recomputed (curve_cells; a file without that section has no such table). Prints the
+rows checked; exits 1 naming each cell that disagrees.
 
     check_results.py docs/results.md docs/results
 
@@ -25,11 +28,13 @@ import sys
 import tomllib
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from plot_curves import TABLE_HEADER, TIME_HEADER, read_run, results_cells, time_cells  # noqa: E402
+from plot_curves import (CURVE_HEADER, TABLE_HEADER, TIME_HEADER, curve_cells, read_run,  # noqa: E402
+                         results_cells, time_cells)
 
 HEADING = "## Returns at 100k steps"
 TIME_HEADING = "## Time"
 BF16_HEADING = "## Plans in bf16"
+CURVE_HEADING = "## Along the curves"
 BF16_HEADER = ("run", "precision", "steps trained", "MPC, last", "network, last", "MPC, best", "network, best")
 
 
@@ -59,15 +64,28 @@ def run_csv(csv_dir, name):
     return read_run(path)
 
 
-def expected(cells, csv_dir):
-    """The row's cells, recomputed from the CSVs of its seeds."""
+def seed_runs(cells, csv_dir):
+    """The runs of a row that starts with task, recipe, preset and seeds ("1, 2")."""
     task, recipe, preset, seeds = cells[:4]
     members = []
     for seed in seeds.split(","):
         if not seed.strip().isdigit():
             sys.exit(f"error: the seeds of {task} read '{seeds}', not a list like '1, 2'")
         members.append(run_csv(csv_dir, f"{task}-{recipe}-{preset}-s{seed.strip()}"))
-    return results_cells(members)
+    return members
+
+
+def expected(cells, csv_dir):
+    """The row's cells, recomputed from the CSVs of its seeds."""
+    return results_cells(seed_runs(cells, csv_dir))
+
+
+def along_cells(cells, csv_dir):
+    """A row of the table along the curves, recomputed at its step."""
+    step = cells[4].replace(",", "") if len(cells) > 4 else ""
+    if not step.isdigit():
+        sys.exit(f"error: the step of {', '.join(cells[:4])} reads '{step}', not a number of steps")
+    return curve_cells(seed_runs(cells, csv_dir), int(step))
 
 
 def precision_cells(csv_dir, name):
@@ -112,10 +130,15 @@ def main():
     if BF16_HEADING in markdown:  # a sweep's table has none
         bf16_header, bf16_rows = table_rows(markdown, BF16_HEADING)
         wrong += check(bf16_header, bf16_rows, BF16_HEADER, lambda cells: precision_cells(sys.argv[2], cells[0]), "bf16")
+    curve_rows = []
+    if CURVE_HEADING in markdown:
+        curve_header, curve_rows = table_rows(markdown, CURVE_HEADING)
+        wrong += check(curve_header, curve_rows, CURVE_HEADER, lambda cells: along_cells(cells, sys.argv[2]), "curves")
     if wrong:
         sys.exit(1)
     print(f"all {len(rows)} rows agree with their CSVs, and all {len(time_rows)} rows of the time table"
-          + (f", and all {len(bf16_rows)} of the bf16 table" if bf16_rows else ""))
+          + (f", and all {len(bf16_rows)} of the bf16 table" if bf16_rows else "")
+          + (f", and all {len(curve_rows)} along the curves" if curve_rows else ""))
 
 
 if __name__ == "__main__":

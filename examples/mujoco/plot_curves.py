@@ -3,20 +3,22 @@
 
 Draws the evaluation return of the MPC policy and of the network policy against agent
 steps, one colour per run, and the published BMPC and TD-MPC2 returns of the same task
-at 100k, 500k and 1M steps (Wang et al., ICLR 2025, repository results file
-data_dmc_all_1M.json) as reference markers. Runs of the same task and recipe (seeds)
+at every 100k steps up to the plot's right end (Wang et al., ICLR 2025, repository results
+file data_dmc_all_1M.json) as reference markers. Runs of the same task and recipe (seeds)
 are aggregated: the mean across seeds with its 95 % confidence band (Student's t) at
 the steps every seed has reached, with each seed as a thin line; a table of the final
 means with their intervals is printed.
 
     plot_curves.py RUN_DIR_OR_CSV [...] --out curves.png [--task NAME] [--max-steps N]
-                   [--gap gap.png] [--markdown table.md]
+                   [--gap gap.png] [--markdown table.md [--along STEP,STEP...]]
 
 --gap draws the paper's central comparison: the network policy's return minus the
 planner's at every evaluation, per run, coloured by recipe (BMPC's network policy is
 meant to stay close to its planner, TD-MPC2's to lag). --markdown writes the results
 table of docs/results.md (results_cells: one row per task, recipe and preset) and the
-wall time and rate of every run.
+wall time and rate of every run; --along adds the table along the curves (curve_cells:
+each policy's return, the gap and the published means at the steps given, where every
+seed of a row has evaluated).
 
 Uses Debian's python3-matplotlib; run it with /usr/bin/python3.
 """
@@ -33,27 +35,79 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-# Mean evaluation returns (0-1000) at 100k / 500k / 1M agent steps.
+# Mean evaluation returns (0-1000) at 0, 100k, ..., 1M agent steps (PUBLISHED_STEPS), the
+# curves of the BMPC repository's results file, rounded to 0.1.
+PUBLISHED_STEPS = tuple(range(0, 1_000_001, 100_000))
 PUBLISHED = {
-    "pendulum-swingup": {"BMPC": (794.7, 845.2, 801.3), "TD-MPC2": (611.6, 835.6, 845.9)},
-    "cartpole-balance": {"BMPC": (943.2, 995.2, 995.3), "TD-MPC2": (993.1, 997.5, 993.7)},
-    "cartpole-swingup": {"BMPC": (770.1, 874.4, 878.2), "TD-MPC2": (864.4, 881.2, 881.7)},
-    "acrobot-swingup": {"BMPC": (203.8, 393.8, 477.2), "TD-MPC2": (290.4, 482.8, 603.1)},
-    "reacher-easy": {"BMPC": (794.2, 968.7, 982.9), "TD-MPC2": (897.5, 983.4, 983.8)},
-    "reacher-hard": {"BMPC": (648.7, 928.4, 971.8), "TD-MPC2": (587.4, 937.6, 979.7)},
-    "finger-spin": {"BMPC": (943.5, 985.2, 984.1), "TD-MPC2": (966.8, 984.8, 986.4)},
-    "cup-catch": {"BMPC": (939.0, 982.0, 982.6), "TD-MPC2": (979.6, 983.0, 983.2)},
-    "cheetah-run": {"BMPC": (506.0, 824.0, 892.6), "TD-MPC2": (566.4, 804.2, 878.1)},
-    "walker-stand": {"BMPC": (976.4, 991.3, 991.5), "TD-MPC2": (914.9, 988.9, 990.2)},
-    "walker-walk": {"BMPC": (961.9, 977.8, 981.9), "TD-MPC2": (969.4, 978.4, 978.5)},
-    "walker-run": {"BMPC": (751.2, 839.4, 856.8), "TD-MPC2": (740.6, 836.4, 852.7)},
-    "hopper-stand": {"BMPC": (212.7, 914.6, 955.3), "TD-MPC2": (113.9, 915.4, 942.7)},
-    "hopper-hop": {"BMPC": (58.5, 428.4, 485.4), "TD-MPC2": (22.9, 371.5, 443.3)},
-    "humanoid-stand": {"BMPC": (5.6, 794.5, 931.0), "TD-MPC2": (5.6, 267.2, 788.9)},
-    "humanoid-walk": {"BMPC": (1.1, 673.4, 917.4), "TD-MPC2": (1.3, 401.3, 772.1)},
-    "humanoid-run": {"BMPC": (0.9, 187.0, 428.9), "TD-MPC2": (1.0, 90.5, 226.1)},
+    "pendulum-swingup": {
+        "BMPC": (2.3, 794.7, 841.4, 839.1, 854.7, 845.2, 854.5, 847.2, 821.7, 848.2, 801.3),
+        "TD-MPC2": (0.3, 611.6, 805.8, 805.0, 849.1, 835.6, 851.2, 849.0, 824.3, 840.8, 845.9),
+    },
+    "cartpole-balance": {
+        "BMPC": (289.5, 943.2, 992.5, 990.9, 990.7, 995.2, 984.7, 985.3, 992.0, 997.0, 995.3),
+        "TD-MPC2": (249.3, 993.1, 996.5, 995.9, 996.5, 997.5, 995.5, 993.6, 994.3, 998.4, 993.7),
+    },
+    "cartpole-swingup": {
+        "BMPC": (104.4, 770.1, 875.5, 877.9, 877.1, 874.4, 878.9, 880.2, 881.3, 874.3, 878.2),
+        "TD-MPC2": (9.0, 864.4, 873.6, 880.2, 880.1, 881.2, 879.1, 880.7, 881.9, 881.1, 881.7),
+    },
+    "acrobot-swingup": {
+        "BMPC": (4.6, 203.8, 242.3, 384.7, 418.2, 393.8, 441.1, 469.9, 460.4, 503.7, 477.2),
+        "TD-MPC2": (7.4, 290.4, 384.2, 495.7, 508.6, 482.8, 551.1, 517.1, 531.9, 623.4, 603.1),
+    },
+    "reacher-easy": {
+        "BMPC": (52.4, 794.2, 960.6, 921.3, 938.1, 968.7, 961.9, 983.5, 925.5, 977.9, 982.9),
+        "TD-MPC2": (85.1, 897.5, 927.0, 964.3, 964.8, 983.4, 964.4, 961.7, 975.1, 965.0, 983.8),
+    },
+    "reacher-hard": {
+        "BMPC": (6.8, 648.7, 860.5, 895.3, 930.0, 928.4, 962.4, 966.0, 955.3, 964.9, 971.8),
+        "TD-MPC2": (9.5, 587.4, 894.2, 947.7, 954.3, 937.6, 976.2, 957.4, 975.0, 938.4, 979.7),
+    },
+    "finger-spin": {
+        "BMPC": (0.0, 943.5, 982.4, 982.2, 984.4, 985.2, 985.1, 983.8, 965.4, 984.4, 984.1),
+        "TD-MPC2": (0.0, 966.8, 984.2, 983.6, 987.2, 984.8, 966.6, 986.6, 987.1, 983.8, 986.4),
+    },
+    "cup-catch": {
+        "BMPC": (74.1, 939.0, 980.9, 981.4, 984.0, 982.0, 980.6, 980.2, 981.5, 982.6, 982.6),
+        "TD-MPC2": (55.7, 979.6, 979.4, 981.9, 981.1, 983.0, 983.6, 980.4, 981.1, 982.3, 983.2),
+    },
+    "cheetah-run": {
+        "BMPC": (8.4, 506.0, 611.4, 724.1, 791.8, 824.0, 819.3, 871.4, 869.1, 880.8, 892.6),
+        "TD-MPC2": (6.0, 566.4, 623.5, 762.5, 806.8, 804.2, 841.7, 869.3, 854.5, 858.5, 878.1),
+    },
+    "walker-stand": {
+        "BMPC": (120.5, 976.4, 980.6, 986.8, 989.1, 991.3, 986.9, 991.7, 993.6, 988.3, 991.5),
+        "TD-MPC2": (128.6, 914.9, 985.3, 988.4, 992.0, 988.9, 992.2, 990.3, 991.7, 989.6, 990.2),
+    },
+    "walker-walk": {
+        "BMPC": (31.2, 961.9, 973.2, 977.1, 975.9, 977.8, 980.5, 978.7, 983.9, 979.0, 981.9),
+        "TD-MPC2": (25.8, 969.4, 971.7, 971.2, 980.1, 978.4, 980.7, 980.3, 981.3, 979.8, 978.5),
+    },
+    "walker-run": {
+        "BMPC": (22.9, 751.2, 809.1, 826.7, 834.5, 839.4, 847.9, 848.3, 854.8, 853.8, 856.8),
+        "TD-MPC2": (21.7, 740.6, 809.3, 814.1, 830.4, 836.4, 841.0, 842.2, 847.4, 853.7, 852.7),
+    },
+    "hopper-stand": {
+        "BMPC": (2.1, 212.7, 872.0, 907.6, 923.5, 914.6, 947.1, 895.0, 953.7, 952.0, 955.3),
+        "TD-MPC2": (3.1, 113.9, 686.3, 785.4, 834.7, 915.4, 934.7, 901.9, 923.1, 942.7, 942.7),
+    },
+    "hopper-hop": {
+        "BMPC": (0.0, 58.5, 233.7, 340.5, 397.4, 428.4, 460.8, 443.7, 475.1, 480.4, 485.4),
+        "TD-MPC2": (0.2, 22.9, 235.2, 322.4, 349.6, 371.5, 378.6, 396.9, 423.4, 432.2, 443.3),
+    },
+    "humanoid-stand": {
+        "BMPC": (4.9, 5.6, 42.9, 321.0, 703.4, 794.5, 878.0, 911.5, 925.6, 928.4, 931.0),
+        "TD-MPC2": (4.4, 5.6, 7.9, 111.1, 227.2, 267.2, 502.3, 571.8, 604.8, 715.7, 788.9),
+    },
+    "humanoid-walk": {
+        "BMPC": (1.1, 1.1, 3.9, 264.0, 486.0, 673.4, 823.6, 905.9, 921.4, 924.6, 917.4),
+        "TD-MPC2": (0.8, 1.3, 1.5, 24.7, 236.1, 401.3, 488.1, 579.0, 671.8, 705.0, 772.1),
+    },
+    "humanoid-run": {
+        "BMPC": (0.8, 0.9, 1.3, 58.6, 130.2, 187.0, 245.8, 318.9, 368.9, 404.3, 428.9),
+        "TD-MPC2": (0.7, 1.0, 1.1, 40.4, 38.0, 90.5, 105.2, 156.7, 176.2, 202.6, 226.1),
+    },
 }
-PUBLISHED_STEPS = (100_000, 500_000, 1_000_000)
 
 # Student's t 0.975 quantiles for 1-30 degrees of freedom (as bmpc/math/statistics.hpp).
 T975 = (12.7062047, 4.3026527, 3.1824463, 2.7764451, 2.5705818, 2.4469119, 2.3646243, 2.3060041, 2.2621572,
@@ -135,6 +189,8 @@ def main():
     parser.add_argument("--max-steps", type=int, help="right end of the step axis")
     parser.add_argument("--gap", help="PNG of the network policy's return minus the planner's at every evaluation")
     parser.add_argument("--markdown", help="write the results table as Markdown to this file")
+    parser.add_argument("--along", type=lambda v: [int(s) for s in v.split(",")], default=[],
+                        help="with --markdown, also the table along the curves at these steps (20000,50000,100000)")
     args = parser.parse_args()
 
     runs = [read_run(r) for r in args.runs]
@@ -181,7 +237,7 @@ def main():
     right = args.max_steps or max(max(r[2]) for r in runs)
     if task in PUBLISHED:
         for name, marker in (("BMPC", "*"), ("TD-MPC2", "D")):
-            pts = [(s, v) for s, v in zip(PUBLISHED_STEPS, PUBLISHED[task][name]) if s <= max(right, 100_000)]
+            pts = [(s, v) for s, v in zip(PUBLISHED_STEPS, PUBLISHED[task][name]) if 0 < s <= max(right, 100_000)]
             ax.scatter([s for s, _ in pts], [v for _, v in pts], marker=marker, s=90, color="black",
                        facecolors="none" if name == "TD-MPC2" else "black", zorder=5,
                        label=f"published {name}")
@@ -199,7 +255,7 @@ def main():
     if args.gap:
         plot_gap(runs, args.gap)
     if args.markdown:
-        write_markdown(groups, args.markdown)
+        write_markdown(groups, args.markdown, args.along)
 
 
 def plot_gap(runs, out):
@@ -258,9 +314,34 @@ def results_cells(members):
         means = [sum(v) / len(v) for v in curve]
         top = max(range(len(means)), key=lambda i: means[i])
         best.append(f"{means[top]:.1f} ({steps[top] // 1000}k)")
-    published = PUBLISHED.get(task, {})
-    return cells + last + best + [f"{published[name][0]:.1f}" if name in published else "–"
-                                  for name in ("BMPC", "TD-MPC2")]
+    return cells + last + best + [published_at(task, name, 100_000) for name in ("BMPC", "TD-MPC2")]
+
+
+def published_at(task, name, step):
+    """The published mean return of `name` (BMPC, TD-MPC2) on `task` at `step`, as a cell:
+    "–" where the curve has no point there."""
+    curve = PUBLISHED.get(task, {}).get(name)
+    return f"{curve[PUBLISHED_STEPS.index(step)]:.1f}" if curve and step in PUBLISHED_STEPS else "–"
+
+
+CURVE_HEADER = ("task", "recipe", "preset", "seeds", "step", "MPC", "network", "network − MPC",
+                "BMPC published", "TD-MPC2 published")
+
+
+def curve_cells(members, step):
+    """The cells of one row of the table along the curves: the runs (seeds) of one task,
+    recipe and preset at evaluation `step` (every seed must have evaluated there). Each
+    policy's mean return (across seeds: the mean of the seeds' evaluation means), the
+    network policy's minus the planner's, and the published means at that step."""
+    _, task, *_, recipe, extra = members[0]
+    missing = [m[0] for m in members if step not in m[2]]
+    if missing:
+        sys.exit(f"error: {', '.join(missing)} has no evaluation at step {step:,}")
+    mpc, network = ([m[column][m[2].index(step)] for m in members] for column in (3, 4))
+    mpc, network = sum(mpc) / len(mpc), sum(network) / len(network)
+    cells = [task, recipe, extra["preset"], ", ".join(str(m[6]["seed"]) for m in members), f"{step:,}"]
+    return cells + [f"{mpc:.1f}", f"{network:.1f}", f"{network - mpc:+.1f}"] + [
+        published_at(task, name, step) for name in ("BMPC", "TD-MPC2")]
 
 
 TIME_HEADER = ("run", "steps", "wall time", "steps/s", "processes", "steps/s of each process")
@@ -277,8 +358,10 @@ def time_cells(run):
     return [label, f"{extra['last_step']:,}", hours, rate, str(len(extra["processes"])), each]
 
 
-def write_markdown(groups, out):
-    """The results table, one row per task, recipe and preset, and the time of every run."""
+def write_markdown(groups, out, along=()):
+    """The results table, one row per task, recipe and preset, the time of every run, and
+    with `along` (steps) the table along the curves at those steps, each recipe of a task
+    beside the other."""
     rows = {}
     for members in groups.values():
         for m in members:  # groups are by task and recipe; rows also by preset
@@ -289,6 +372,13 @@ def write_markdown(groups, out):
         lines.append("| " + " | ".join(results_cells(members)) + " |")
     lines += ["", "| " + " | ".join(TIME_HEADER) + " |", "|" + "---|" * len(TIME_HEADER)]
     lines += ["| " + " | ".join(time_cells(m)) + " |" for members in rows.values() for m in members]
+    if along:
+        lines += ["", "| " + " | ".join(CURVE_HEADER) + " |", "|" + "---|" * len(CURVE_HEADER)]
+        # Ordered by task, then step, then the rows' own order (the recipes as given).
+        at = [(key[0], step, i, members) for i, (key, members) in enumerate(rows.items()) for step in along
+              if all(step in m[2] for m in members)]
+        lines += ["| " + " | ".join(curve_cells(members, step)) + " |"
+                  for _, step, _, members in sorted(at, key=lambda a: a[:3])]
     with open(out, "w") as f:
         f.write("\n".join(lines) + "\n")
     print(f"wrote {out}")
