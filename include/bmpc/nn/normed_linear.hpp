@@ -95,7 +95,8 @@ class NormedLinear {
                      Tape<S>& tape, Rng& rng, TrainingProducts<S>* products = nullptr) const {
     const Index n = x.cols();
     Linear<In, Out>::train_product(params, x, y, products);
-    const S* input_bias = Linear<In, Out>::bias(params).data();  // added in the LayerNorm's pass, unless dropout needs it first
+    // The bias is added in the LayerNorm's pass, unless dropout needs it first.
+    const S* input_bias = Linear<In, Out>::bias(params).data();
     if (dropout_ > 0.0) {
       const S keep_scale = static_cast<S>(1.0 / (1.0 - dropout_));
       tape.mask.resize(Out, n);
