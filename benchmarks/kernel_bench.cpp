@@ -10,12 +10,15 @@
 // Shapes (m × k): the `cpu` preset's 64 × 37 and 64 × 64, the small preset's 256 × 70,
 // 256 × 256 and 64 × 256, the 1M preset's 384 × 134, 384 × 384 and 128 × 384, and the 5M
 // preset's 512 × 518 and 512 × 512 (encoder and dynamics layers of docs/algorithm.md §1.2
-// at obs 24 / action 6).
+// at obs 24 / action 6). After the products, the pass that follows one in a layer:
+// LayerNorm with the bias, then the activation (BM_layer_pass).
 
 #include <benchmark/benchmark.h>
 
+#include <bmpc/nn/activation.hpp>
 #include <bmpc/nn/bf16.hpp>
 #include <bmpc/nn/gemm.hpp>
+#include <bmpc/nn/layer_norm.hpp>
 
 #include "blas_products.hpp"
 #include "peak.hpp"
@@ -151,6 +154,34 @@ void wide_shapes(benchmark::internal::Benchmark* b) {
   }
 }
 
+// NormedLinear's pass after its product over 256 columns: LayerNorm with the Linear's
+// bias folded in, then the activation; with `Train`, keeping the tape (and Mish's slope)
+// as a training forward does. The pass runs on its own output: LayerNorm keeps it in range.
+template <int Width, typename Act, bool Train>
+void BM_layer_pass(benchmark::State& state) {
+  const Index n = 256;
+  Eigen::MatrixXf y = Eigen::MatrixXf::Random(Width, n) * 3.0f, slope(Width, n);
+  const Eigen::VectorXf params = Eigen::VectorXf::Random(2 * Width) * 0.1f + Eigen::VectorXf::Ones(2 * Width);
+  const Eigen::VectorXf bias = Eigen::VectorXf::Random(Width);
+  const bmpc::nn::LayerNorm<Width> norm;
+  typename bmpc::nn::LayerNorm<Width>::template Tape<float> tape;
+  tape.xhat.resize(Width, n);
+  tape.rstd.resize(1, n);
+  for (auto _ : state) {
+    norm.template normalize<float>(params.data(), bias.data(), y, Train ? &tape : nullptr, [&](auto& column, Index j) {
+      if constexpr (Train && Act::needs_input) {
+        Act::forward_column_with_slope(column, slope.col(j).array());
+      } else {
+        Act::forward_column(column);
+      }
+    });
+    benchmark::DoNotOptimize(y.data());
+  }
+  state.counters["ns/value"] = benchmark::Counter(static_cast<double>(Width * n) * 1e-9,
+                                                  benchmark::Counter::kIsIterationInvariantRate |
+                                                      benchmark::Counter::kInvert);
+}
+
 BENCHMARK(bench::BM_fp32_peak)->Arg(1)->Iterations(1);
 BENCHMARK(BM_eigen_product)->Apply(shapes);
 BENCHMARK(BM_layer_product)->Apply(shapes);
@@ -158,5 +189,13 @@ BENCHMARK(BM_layer_product_tiled)->Apply(wide_shapes);
 BENCHMARK(BM_bf16_product)->Apply(bf16_shapes);
 BENCHMARK(BM_blis_product)->Apply(shapes);
 BENCHMARK(BM_openblas_product)->Apply(shapes);
+BENCHMARK(BM_layer_pass<64, bmpc::nn::Mish, false>);
+BENCHMARK(BM_layer_pass<64, bmpc::nn::Mish, true>);
+BENCHMARK(BM_layer_pass<32, bmpc::nn::SimNorm<8>, false>);
+BENCHMARK(BM_layer_pass<128, bmpc::nn::SimNorm<8>, false>);
+BENCHMARK(BM_layer_pass<384, bmpc::nn::Mish, false>);
+BENCHMARK(BM_layer_pass<384, bmpc::nn::Mish, true>);
+BENCHMARK(BM_layer_pass<512, bmpc::nn::Mish, false>);
+BENCHMARK(BM_layer_pass<512, bmpc::nn::Mish, true>);
 
 }  // namespace

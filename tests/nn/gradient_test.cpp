@@ -61,7 +61,7 @@ TEMPLATE_TEST_CASE("layer backward matches finite differences", "[nn][gradient]"
                    (Linear<6, 5>), (LayerNorm<9>), (MishLayer<7>), (SimNormLayer<16, 8>),
                    (SimNormLayer<12, 4>), (NormedLinear<6, 9>),
                    (NormedLinear<5, 16, SimNorm<8>>), (NormedLinear<7, 4, Identity>)) {
-  const Index batch = GENERATE(1, 7);
+  const Index batch = GENERATE(1, 7, 19);  // 19: LayerNorm's blocks of columns and a part block
   INFO("batch " << batch);
   check_layer(TestType{}, batch, 100 + static_cast<std::uint64_t>(batch));
 }

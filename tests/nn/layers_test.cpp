@@ -91,6 +91,54 @@ TEST_CASE("SimNorm makes each group a probability vector", "[nn][simnorm]") {
   CHECK_THAT(two_out(1, 0), WithinRel(0.75, 1e-14));
 }
 
+// In float, groups of 8 run in AVX registers where the build has AVX2 (a 512-bit register
+// holds two); every width below mixes whole 512-bit registers and a 256-bit rest.
+template <int Width>
+void check_float_simnorm_against_double() {
+  INFO("width " << Width);
+  Rng rng(Width);
+  Batch<double, Width> x(Width, 7), dy(Width, 7);
+  test::fill_normal(x, rng, 4.0);
+  test::fill_normal(dy, rng, 1.0);
+  x(Width - 1, 3) += 90.0;  // e^90 overflows float: the max must be subtracted per group
+  x(0, 5) -= 90.0;
+  const Batch<float, Width> xf = x.template cast<float>(), dyf = dy.template cast<float>();
+  const SimNormLayer<Width, 8> layer;
+
+  Batch<double, Width> y(Width, 7);
+  layer.template forward<double>(nullptr, x, y);
+  Batch<float, Width> yf(Width, 7);
+  layer.template forward<float>(nullptr, xf, yf);
+  REQUIRE(yf.allFinite());
+  CHECK((yf.template cast<double>() - y).cwiseAbs().maxCoeff() < 1e-6);
+
+  // The column path (a NormedLinear's activation) equals the batch path.
+  Batch<float, Width> columns = xf;
+  for (Index j = 0; j < columns.cols(); ++j) {
+    Eigen::Map<Eigen::Array<float, Width, 1>> column(columns.col(j).data());
+    SimNorm<8>::forward_column(column);
+  }
+  CHECK((columns - yf).cwiseAbs().maxCoeff() == 0.0f);
+
+  typename SimNormLayer<Width, 8>::template Tape<double> tape;
+  typename SimNormLayer<Width, 8>::template Tape<float> tapef;
+  Batch<double, Width> dx(Width, 7);
+  Batch<float, Width> dxf(Width, 7);
+  BatchRef<double, Width> dx_ref(dx);
+  BatchRef<float, Width> dxf_ref(dxf);
+  layer.template backward<double>(nullptr, x, y, tape, dy, nullptr, &dx_ref);
+  layer.template backward<float>(nullptr, xf, yf, tapef, dyf, nullptr, &dxf_ref);
+  CHECK((dxf.template cast<double>() - dx).cwiseAbs().maxCoeff() < 1e-5);
+}
+
+TEST_CASE("SimNorm in float agrees with double, forward and backward, at every register split",
+          "[nn][simnorm]") {
+  check_float_simnorm_against_double<8>();
+  check_float_simnorm_against_double<16>();
+  check_float_simnorm_against_double<24>();
+  check_float_simnorm_against_double<32>();
+}
+
 TEST_CASE("Linear computes W x + b with W stored out x in", "[nn][linear]") {
   Arena<double> p(Linear<2, 3>::param_count);
   p << 1, 2, 3, 4, 5, 6,  // W column-major: W = [1 4; 2 5; 3 6]
@@ -133,7 +181,7 @@ TEST_CASE("NormedLinear adds the Linear's bias in its LayerNorm pass: the same a
           "[nn][linear]") {
   constexpr int In = 20, Out = 48;
   using Layer = NormedLinear<In, Out>;
-  const Index n = 70;  // a whole panel of the accelerated product and columns left over
+  const Index n = 70;  // a whole panel of the accelerated product, columns left over, and a part block of LayerNorm
   Rng rng(21);
   Arena<double> p(Layer::param_count);
   test::fill_normal(p, rng);  // biases and gains away from their initial 0 and 1

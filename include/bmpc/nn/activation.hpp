@@ -9,6 +9,10 @@
 #include <cstddef>
 #include <type_traits>
 
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
+
 #include "bmpc/core/macros.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/gemm.hpp"
@@ -138,21 +142,35 @@ struct SimNorm {
   /// Softmax over each group of Group consecutive features of every column, in place.
   template <typename X>
   static void forward(X&& x) noexcept {
+    using S = typename std::decay_t<X>::Scalar;
     for (Index j = 0; j < x.cols(); ++j) {
-      auto col = x.col(j).array();
-      for (Index g = 0; g < x.rows(); g += Group) softmax(col.template segment<Group>(g));
+      if constexpr (in_registers<S>()) {
+        softmax_in_registers(x.col(j).data(), x.rows());
+      } else {
+        auto col = x.col(j).array();
+        for (Index g = 0; g < x.rows(); g += Group) softmax(col.template segment<Group>(g));
+      }
     }
   }
   /// One column of compile-time size, in place.
   template <typename Col>
   static void forward_column(Col& a) noexcept {
-    for (Index g = 0; g < Col::RowsAtCompileTime; g += Group) softmax(a.template segment<Group>(g));
+    if constexpr (in_registers<typename Col::Scalar>()) {
+      softmax_in_registers(a.data(), Col::RowsAtCompileTime);
+    } else {
+      for (Index g = 0; g < Col::RowsAtCompileTime; g += Group) softmax(a.template segment<Group>(g));
+    }
   }
 
   /// d ← y ⊙ (d - Σ_group y ⊙ d), the softmax Jacobian-vector product per group.
   template <typename In, typename Out, typename D>
   static void backward(const In& /*in*/, const Out& out, D&& d) noexcept {
+    using S = typename std::decay_t<D>::Scalar;
     for (Index j = 0; j < d.cols(); ++j) {
+      if constexpr (in_registers<S>()) {
+        backward_in_registers(out.col(j).data(), d.col(j).data(), d.rows());
+        continue;
+      }
       for (Index g = 0; g < d.rows(); g += Group) {
         const auto y = out.col(j).template segment<Group>(g).array();
         auto dg = d.col(j).template segment<Group>(g).array();
@@ -169,6 +187,81 @@ struct SimNorm {
     seg = (seg - m).exp();
     seg /= seg.sum();
   }
+
+  // Groups of 8 floats in AVX registers, two to an AVX-512 one: each group's max and sum
+  // come from three shuffles inside the register, already broadcast over the group, in
+  // place of two reductions to a scalar per group (3x faster at 32 features, measured
+  // in docs/performance.md). The arithmetic is the portable path's; sums are added in
+  // another order. Other sizes, double and other instruction sets take the portable path.
+  template <typename S>
+  static constexpr bool in_registers() {
+#if defined(__AVX2__)
+    return Group == 8 && std::is_same_v<S, float>;
+#else
+    return false;
+#endif
+  }
+
+#if defined(__AVX2__)
+  // Each group's max and sum, broadcast over it, for the one group of a 256-bit register.
+  static __m256 group_max(__m256 v) noexcept {
+    v = _mm256_max_ps(v, _mm256_permute_ps(v, 0xB1));  // neighbours swapped
+    v = _mm256_max_ps(v, _mm256_permute_ps(v, 0x4E));  // pairs swapped
+    return _mm256_max_ps(v, _mm256_permute2f128_ps(v, v, 0x01));  // halves swapped
+  }
+  static __m256 group_sum(__m256 v) noexcept {
+    v = _mm256_add_ps(v, _mm256_permute_ps(v, 0xB1));
+    v = _mm256_add_ps(v, _mm256_permute_ps(v, 0x4E));
+    return _mm256_add_ps(v, _mm256_permute2f128_ps(v, v, 0x01));
+  }
+#if defined(__AVX512F__)
+  // The same for the two groups of a 512-bit register.
+  static __m512 group_max(__m512 v) noexcept {
+    v = _mm512_max_ps(v, _mm512_permute_ps(v, 0xB1));
+    v = _mm512_max_ps(v, _mm512_permute_ps(v, 0x4E));
+    return _mm512_max_ps(v, _mm512_shuffle_f32x4(v, v, 0xB1));  // 128-bit quarters swapped in each half
+  }
+  static __m512 group_sum(__m512 v) noexcept {
+    v = _mm512_add_ps(v, _mm512_permute_ps(v, 0xB1));
+    v = _mm512_add_ps(v, _mm512_permute_ps(v, 0x4E));
+    return _mm512_add_ps(v, _mm512_shuffle_f32x4(v, v, 0xB1));
+  }
+#endif
+
+  // Softmax of each group of the n values at p (n a multiple of 8).
+  static void softmax_in_registers(float* p, Index n) noexcept {
+    Index i = 0;
+#if defined(__AVX512F__)
+    for (; i + 16 <= n; i += 16) {
+      const __m512 v = _mm512_loadu_ps(p + i);
+      const __m512 e = Eigen::internal::pexp(_mm512_sub_ps(v, group_max(v)));
+      _mm512_storeu_ps(p + i, _mm512_div_ps(e, group_sum(e)));
+    }
+#endif
+    for (; i < n; i += 8) {
+      const __m256 v = _mm256_loadu_ps(p + i);
+      const __m256 e = Eigen::internal::pexp(_mm256_sub_ps(v, group_max(v)));
+      _mm256_storeu_ps(p + i, _mm256_div_ps(e, group_sum(e)));
+    }
+  }
+
+  // d ← y ⊙ (d - Σ_group y ⊙ d) for the n values at y and d.
+  static void backward_in_registers(const float* y, float* d, Index n) noexcept {
+    Index i = 0;
+#if defined(__AVX512F__)
+    for (; i + 16 <= n; i += 16) {
+      const __m512 yv = _mm512_loadu_ps(y + i);
+      const __m512 dv = _mm512_loadu_ps(d + i);
+      _mm512_storeu_ps(d + i, _mm512_mul_ps(yv, _mm512_sub_ps(dv, group_sum(_mm512_mul_ps(yv, dv)))));
+    }
+#endif
+    for (; i < n; i += 8) {
+      const __m256 yv = _mm256_loadu_ps(y + i);
+      const __m256 dv = _mm256_loadu_ps(d + i);
+      _mm256_storeu_ps(d + i, _mm256_mul_ps(yv, _mm256_sub_ps(dv, group_sum(_mm256_mul_ps(yv, dv)))));
+    }
+  }
+#endif
 };
 
 /// \brief A parameter-free layer applying `Act` to `Width` features.

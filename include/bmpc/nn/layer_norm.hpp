@@ -4,6 +4,7 @@
 /// nn.LayerNorm: biased variance, eps inside the square root, learnable gain and bias.
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 
@@ -71,26 +72,36 @@ class LayerNorm {
     const Eigen::Map<const Eigen::Array<S, Width, 1>> bias(params + Width);
     const S eps_s = static_cast<S>(eps);
     BMPC_ASSERT(y.rows() == Width && y.innerStride() == 1, "LayerNorm::normalize: columns of Width contiguous values");
-    for (Index j = 0; j < y.cols(); ++j) {
-      // A column of fixed size: unrolled reductions, no run-time loop bounds.
-      Eigen::Map<Eigen::Array<S, Width, 1>> col(y.col(j).data());
-      S mean;
-      if (input_bias != nullptr) {  // as many passes over the column as without it
-        const Eigen::Map<const Eigen::Array<S, Width, 1>> shift(input_bias);
-        mean = (col + shift).mean();
-        col = col + shift - mean;
-      } else {
-        mean = col.mean();
-        col -= mean;
+    // A column's normalisation is a chain of dependent steps (two sums, a square root),
+    // and its activation waits for it. Column by column, the core cannot reach the next
+    // column's chain past the activation; normalising a block of columns before their
+    // activations lets the chains overlap (twice as fast at 64 wide, docs/performance.md).
+    for (Index j0 = 0; j0 < y.cols(); j0 += kBlock) {
+      const Index j1 = std::min(y.cols(), j0 + kBlock);
+      for (Index j = j0; j < j1; ++j) {
+        // A column of fixed size: unrolled reductions, no run-time loop bounds.
+        Eigen::Map<Eigen::Array<S, Width, 1>> col(y.col(j).data());
+        S mean;
+        if (input_bias != nullptr) {  // as many passes over the column as without it
+          const Eigen::Map<const Eigen::Array<S, Width, 1>> shift(input_bias);
+          mean = (col + shift).mean();
+          col = col + shift - mean;
+        } else {
+          mean = col.mean();
+          col -= mean;
+        }
+        const S rstd = S(1) / std::sqrt(col.square().mean() + eps_s);
+        col *= rstd;
+        if (tape != nullptr) {
+          tape->xhat.col(j) = col.matrix();
+          tape->rstd(j) = rstd;
+        }
+        col = col * gain + bias;
       }
-      const S rstd = S(1) / std::sqrt(col.square().mean() + eps_s);
-      col *= rstd;
-      if (tape != nullptr) {
-        tape->xhat.col(j) = col.matrix();
-        tape->rstd(j) = rstd;
+      for (Index j = j0; j < j1; ++j) {
+        Eigen::Map<Eigen::Array<S, Width, 1>> col(y.col(j).data());
+        then(col, j);
       }
-      col = col * gain + bias;
-      then(col, j);
     }
   }
 
@@ -143,6 +154,10 @@ class LayerNorm {
       backpropagate<S>(params, tape, d, grads);
     }
   }
+
+ private:
+  // Columns normalised before the activation runs on them (normalize).
+  static constexpr Index kBlock = 8;
 };
 
 }  // namespace bmpc::nn
