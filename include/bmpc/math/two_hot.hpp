@@ -85,16 +85,8 @@ class TwoHot {
   template <typename Col>
   BMPC_FLATTEN typename Col::Scalar decode(const Col& logits) const noexcept {
     using S = typename Col::Scalar;
-    // Padded to whole vector registers (a compile-time size of 101 runs on quarter-width
-    // packets), with the exponential inlined (BMPC_FLATTEN). The pad's logits are the
-    // lowest value (its exponentials round to nothing beside the maximum's 1) and its
-    // support is 0.
-    using Padded = Eigen::Array<S, kPadded, 1>;
-    Padded x;
-    x.template head<Bins>() = logits.array();
-    x.template tail<kPadded - Bins>().setConstant(std::numeric_limits<S>::lowest());
-    const S m = x.maxCoeff();
-    const Padded e = (x - m).exp();
+    S max;
+    const auto e = shifted_exp(logits, max);
     return symexp((e * padded_support<S>()).sum() / e.sum());
   }
 
@@ -136,36 +128,31 @@ class TwoHot {
   /// ∂decode/∂logits for one column: symexp'(m) · softmax ⊙ (support - m),
   /// m = Σ softmax · support, symexp'(m) = exp|m|.
   template <typename Col, typename Grad>
-  void decode_gradient(const Col& logits, Grad&& grad) const noexcept {
+  BMPC_FLATTEN void decode_gradient(const Col& logits, Grad&& grad) const noexcept {
     using S = typename Col::Scalar;
-    const S mx = logits.maxCoeff();
-    S sum = 0;
-    for (int i = 0; i < Bins; ++i) sum += std::exp(logits(i) - mx);
-    S m = 0;
-    for (int i = 0; i < Bins; ++i) {
-      grad(i) = std::exp(logits(i) - mx) / sum;
-      m += grad(i) * support<S>(i);
-    }
-    const S outer = std::exp(std::abs(m));
-    for (int i = 0; i < Bins; ++i) grad(i) = outer * grad(i) * (support<S>(i) - m);
+    S max;
+    const auto e = shifted_exp(logits, max);
+    const Eigen::Array<S, kPadded, 1> softmax = e / e.sum();
+    const S m = (softmax * padded_support<S>()).sum();
+    grad.array() = std::exp(std::abs(m)) * softmax.template head<Bins>() * (support_array<S>() - m);
   }
 
   /// Soft cross-entropy -Σ two_hot(target) · log_softmax(logits) for one column; when
   /// `grad` is given, writes ∂loss/∂logits = softmax - two_hot(target) into it.
   template <typename Col, typename Grad>
-  typename Col::Scalar cross_entropy(const Col& logits, typename Col::Scalar target,
-                                     Grad* grad) const noexcept {
+  BMPC_FLATTEN typename Col::Scalar cross_entropy(const Col& logits, typename Col::Scalar target,
+                                                  Grad* grad) const noexcept {
     using S = typename Col::Scalar;
     const Code<S> code = encode(target);
-    const S m = logits.maxCoeff();
-    S sum = 0;
-    for (int i = 0; i < Bins; ++i) sum += std::exp(logits(i) - m);
-    const S log_sum = m + std::log(sum);
+    S max;
+    const auto e = shifted_exp(logits, max);
+    const S sum = e.sum();
+    const S log_sum = max + std::log(sum);
     const S lower_w = S(1) - code.upper_weight;
     const S loss = -(lower_w * (logits(code.lower) - log_sum) +
                      code.upper_weight * (logits(code.upper) - log_sum));
     if (grad != nullptr) {
-      for (int i = 0; i < Bins; ++i) (*grad)(i) = std::exp(logits(i) - log_sum);
+      grad->array() = e.template head<Bins>() / sum;
       (*grad)(code.lower) -= lower_w;
       (*grad)(code.upper) -= code.upper_weight;
     }
@@ -183,6 +170,21 @@ class TwoHot {
   static constexpr int kPadded = (Bins + 15) / 16 * 16;
   // Columns decode_batch decodes together: one AVX-512 packet of floats, two of AVX.
   static constexpr int kLanes = 16;
+
+  // exp(logit - max) of a column, padded to whole vector registers (a compile-time size
+  // of 101 runs on quarter-width packets), the exponential inlined (callers are
+  // BMPC_FLATTEN); `max` is the column's largest logit. The pad's logits are the lowest
+  // value, so its exponentials round to 0 beside the maximum's 1.
+  template <typename Col>
+  static Eigen::Array<typename Col::Scalar, kPadded, 1> shifted_exp(const Col& logits,
+                                                                   typename Col::Scalar& max) noexcept {
+    using S = typename Col::Scalar;
+    Eigen::Array<S, kPadded, 1> x;
+    x.template head<Bins>() = logits.array();
+    x.template tail<kPadded - Bins>().setConstant(std::numeric_limits<S>::lowest());
+    max = x.maxCoeff();
+    return (x - max).exp();
+  }
 
   // The support points, padded with zeros to kPadded (the one copy of the support).
   template <typename S>
