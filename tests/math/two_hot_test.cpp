@@ -115,3 +115,21 @@ TEST_CASE("decode gradient matches finite differences", "[math][two_hot][gradien
       test::numerical_gradient([&] { return th.decode(logits); }, logits.data(), 101);
   CHECK(test::relative_error(grad, numeric) < 1e-6);
 }
+
+TEST_CASE("two-hot loss, decode and gradients in float agree with double", "[math][two_hot]") {
+  // The float path runs on 16-wide registers padded from 101 bins; the pad must add nothing.
+  const TwoHot<101> th;
+  Rng rng(8);
+  Eigen::Matrix<double, 101, 1> logits;
+  test::fill_normal(logits, rng, 2.0);
+  logits(100) += 30.0;  // a dominant last bin, beside the pad
+  const Eigen::Matrix<float, 101, 1> logits_f = logits.cast<float>();
+  Eigen::Matrix<double, 101, 1> grad, dgrad;
+  Eigen::Matrix<float, 101, 1> grad_f, dgrad_f;
+  CHECK_THAT(th.cross_entropy(logits_f, 2.5f, &grad_f), WithinRel(th.cross_entropy(logits, 2.5, &grad), 1e-5));
+  CHECK((grad_f.cast<double>() - grad).cwiseAbs().maxCoeff() < 1e-6);
+  CHECK_THAT(th.decode(logits_f), WithinRel(th.decode(logits), 1e-5));
+  th.decode_gradient(logits, dgrad);
+  th.decode_gradient(logits_f, dgrad_f);
+  CHECK((dgrad_f.cast<double>() - dgrad).cwiseAbs().maxCoeff() < 1e-5 * (1.0 + dgrad.cwiseAbs().maxCoeff()));
+}

@@ -92,7 +92,7 @@ TEST_CASE("SimNorm makes each group a probability vector", "[nn][simnorm]") {
 }
 
 // In float, groups of 8 run in AVX registers where the build has AVX2 (a 512-bit register
-// holds two); every width below mixes whole 512-bit registers and a 256-bit rest.
+// holds two): with AVX-512, widths 8 and 24 end in a 256-bit rest, 16 and 32 do not.
 template <int Width>
 void check_float_simnorm_against_double() {
   INFO("width " << Width);

@@ -9,10 +9,6 @@
 #include <cstddef>
 #include <type_traits>
 
-#if defined(__AVX2__)
-#include <immintrin.h>
-#endif
-
 #include "bmpc/core/macros.hpp"
 #include "bmpc/math/random.hpp"
 #include "bmpc/nn/gemm.hpp"
@@ -145,6 +141,7 @@ struct SimNorm {
     using S = typename std::decay_t<X>::Scalar;
     for (Index j = 0; j < x.cols(); ++j) {
       if constexpr (in_registers<S>()) {
+        BMPC_ASSERT(x.innerStride() == 1 && x.rows() % Group == 0, "SimNorm: contiguous columns of whole groups");
         softmax_in_registers(x.col(j).data(), x.rows());
       } else {
         auto col = x.col(j).array();
@@ -168,6 +165,8 @@ struct SimNorm {
     using S = typename std::decay_t<D>::Scalar;
     for (Index j = 0; j < d.cols(); ++j) {
       if constexpr (in_registers<S>()) {
+        BMPC_ASSERT(out.innerStride() == 1 && d.innerStride() == 1 && d.rows() % Group == 0,
+                    "SimNorm: contiguous columns of whole groups");
         backward_in_registers(out.col(j).data(), d.col(j).data(), d.rows());
         continue;
       }
@@ -188,21 +187,22 @@ struct SimNorm {
     seg /= seg.sum();
   }
 
-  // Groups of 8 floats in AVX registers, two to an AVX-512 one: each group's max and sum
+  // Groups of 8 floats in AVX registers, two to an AVX-512 one (where Eigen vectorises
+  // with them, for its exponential): each group's max and sum
   // come from three shuffles inside the register, already broadcast over the group, in
   // place of two reductions to a scalar per group (3x faster at 32 features, measured
   // in docs/performance.md). The arithmetic is the portable path's; sums are added in
   // another order. Other sizes, double and other instruction sets take the portable path.
   template <typename S>
   static constexpr bool in_registers() {
-#if defined(__AVX2__)
+#if defined(EIGEN_VECTORIZE_AVX2)
     return Group == 8 && std::is_same_v<S, float>;
 #else
     return false;
 #endif
   }
 
-#if defined(__AVX2__)
+#if defined(EIGEN_VECTORIZE_AVX2)
   // Each group's max and sum, broadcast over it, for the one group of a 256-bit register.
   static __m256 group_max(__m256 v) noexcept {
     v = _mm256_max_ps(v, _mm256_permute_ps(v, 0xB1));  // neighbours swapped
@@ -214,7 +214,7 @@ struct SimNorm {
     v = _mm256_add_ps(v, _mm256_permute_ps(v, 0x4E));
     return _mm256_add_ps(v, _mm256_permute2f128_ps(v, v, 0x01));
   }
-#if defined(__AVX512F__)
+#if defined(EIGEN_VECTORIZE_AVX512)
   // The same for the two groups of a 512-bit register.
   static __m512 group_max(__m512 v) noexcept {
     v = _mm512_max_ps(v, _mm512_permute_ps(v, 0xB1));
@@ -231,7 +231,7 @@ struct SimNorm {
   // Softmax of each group of the n values at p (n a multiple of 8).
   static void softmax_in_registers(float* p, Index n) noexcept {
     Index i = 0;
-#if defined(__AVX512F__)
+#if defined(EIGEN_VECTORIZE_AVX512)
     for (; i + 16 <= n; i += 16) {
       const __m512 v = _mm512_loadu_ps(p + i);
       const __m512 e = Eigen::internal::pexp(_mm512_sub_ps(v, group_max(v)));
@@ -248,7 +248,7 @@ struct SimNorm {
   // d ← y ⊙ (d - Σ_group y ⊙ d) for the n values at y and d.
   static void backward_in_registers(const float* y, float* d, Index n) noexcept {
     Index i = 0;
-#if defined(__AVX512F__)
+#if defined(EIGEN_VECTORIZE_AVX512)
     for (; i + 16 <= n; i += 16) {
       const __m512 yv = _mm512_loadu_ps(y + i);
       const __m512 dv = _mm512_loadu_ps(d + i);
