@@ -127,7 +127,8 @@ TEST_CASE("two-hot loss, decode and gradients in float agree with double", "[mat
   Eigen::Matrix<double, 101, 1> grad, dgrad;
   Eigen::Matrix<float, 101, 1> grad_f, dgrad_f;
   CHECK_THAT(th.cross_entropy(logits_f, 2.5f, &grad_f), WithinRel(th.cross_entropy(logits, 2.5, &grad), 1e-5));
-  CHECK((grad_f.cast<double>() - grad).cwiseAbs().maxCoeff() < 1e-6);
+  // The float logits themselves are rounded by up to 2e-6 at 32, and their softmax with them.
+  CHECK((grad_f.cast<double>() - grad).cwiseAbs().maxCoeff() < 1e-5);
   CHECK_THAT(th.decode(logits_f), WithinRel(th.decode(logits), 1e-5));
   th.decode_gradient(logits, dgrad);
   th.decode_gradient(logits_f, dgrad_f);
